@@ -1,0 +1,318 @@
+"""The Simulator: N Tellos in the arena, stepped by PyBullet. The only module that talks to PyBullet.
+
+Each control step (1/ctrl_hz s) runs pyb_hz/ctrl_hz physics substeps. Every substep, for all drones at once:
+one ray per drone finds the surface below (ground effect), one compiled call (`pb_pursuit.kernel.substep`)
+runs the onboard controller, motor lag, thrust, drag and downwash, two PyBullet calls per drone apply the
+resulting wrench, PyBullet steps, and the drones' new states and contacts are read back.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import logging
+import os
+import sys
+
+import numpy as np
+import pybullet as p
+
+from pb_pursuit import kernel
+from pb_pursuit.arena import ArenaConfig
+from pb_pursuit.assets import urdf_path
+from pb_pursuit.params import GRAVITY, TelloParams
+
+log = logging.getLogger(__name__)
+
+RUNNER_COLOR = (0.95, 0.95, 0.95, 1.0)
+CHASER_COLOR = (0.15, 0.35, 0.95, 1.0)
+# Collision filter groups: the room and the target touch only drones (never each other, which would cost a
+# narrow-phase test per substep); ground-effect rays see only the room and the target.
+_STATIC_GROUP, _DRONE_GROUP = 1, 2
+
+
+@dataclasses.dataclass(frozen=True)
+class SimState:
+    """A snapshot of all drones: pos (n,3) m and vel (n,3) m/s in the world frame, quat (n,4) xyzw, rpy (n,3)
+    rad, ang_vel (n,3) rad/s in the body frame, rpm (n,4) actual motor speeds, t s since reset."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    quat: np.ndarray
+    rpy: np.ndarray
+    ang_vel: np.ndarray
+    rpm: np.ndarray
+    t: float
+
+
+class Simulator:
+    """Tello drones in a PyBullet room, flown through their onboard velocity controller or per-motor rpm.
+
+    Args:
+        n_drones: number of drones (>= 1). Drone 0 is drawn white (the runner), the others blue.
+        physics: "pyb" (thrust and yaw torque only), "drag", "downwash", "ground" (pyb plus that effect), or
+            "full" (all three).
+        pyb_hz, ctrl_hz: physics and control rates; pyb_hz must be a multiple of ctrl_hz.
+        gui: open PyBullet's GUI instead of the headless DIRECT mode.
+        params: None (the shipped tello.urdf), one TelloParams for all drones, or a list with one per drone.
+        seed: seeds ``np_random``, the generator for any random draw made on the simulator's behalf.
+        arena: the room (ArenaConfig); default the paper's 5 x 5 x 3 m.
+        colors: one RGBA per drone, overriding the runner/chaser colours.
+    """
+
+    def __init__(self, n_drones: int, physics: str = "full", pyb_hz: int = 240, ctrl_hz: int = 48,
+                 gui: bool = False, params=None, seed: int | None = None, arena: ArenaConfig | None = None,
+                 colors=None):
+        if not isinstance(n_drones, (int, np.integer)) or n_drones < 1:
+            raise ValueError(f"n_drones must be an integer >= 1, got {n_drones!r}")
+        if physics not in kernel.PHYSICS_FLAGS:
+            raise ValueError(f"physics must be one of {sorted(kernel.PHYSICS_FLAGS)}, got {physics!r}")
+        for name, hz in (("pyb_hz", pyb_hz), ("ctrl_hz", ctrl_hz)):
+            if not isinstance(hz, (int, np.integer)) or hz <= 0:
+                raise ValueError(f"{name} must be a positive integer [Hz], got {hz!r}")
+        if pyb_hz % ctrl_hz:
+            raise ValueError(f"pyb_hz ({pyb_hz}) must be a multiple of ctrl_hz ({ctrl_hz})")
+        self.n_drones = int(n_drones)
+        self.physics = physics
+        self.pyb_hz, self.ctrl_hz = int(pyb_hz), int(ctrl_hz)
+        self.substeps = self.pyb_hz // self.ctrl_hz
+        self.dt = 1.0 / self.pyb_hz
+        self.params = self._per_drone_params(params)
+        self.arena = arena if arena is not None else ArenaConfig()
+        if colors is not None and len(colors) != self.n_drones:
+            raise ValueError(f"colors must hold one RGBA per drone ({self.n_drones}), got {len(colors)}")
+        self.np_random = np.random.default_rng(seed)
+
+        self._param_rows = np.ascontiguousarray(np.stack([prm.as_row() for prm in self.params]))
+        self._flags = kernel.PHYSICS_FLAGS[physics]
+        n = self.n_drones
+        self._state = np.zeros((n, kernel.STATE_WIDTH))
+        self._cmd = np.zeros((n, 4))
+        self._rpm_cmd = np.zeros((n, 4))
+        self._rpm = np.zeros((n, 4))
+        self._integral = np.zeros((n, 3))
+        self._ray_fraction = np.ones(n)
+        self._wrench = np.zeros((n, 6))
+        self._ray_length = max(prm.ground_effect_height for prm in self.params)
+        self._substep_count = 0
+        self._contacts: set = set()
+
+        self._client = p.connect(p.GUI if gui else p.DIRECT)
+        if self._client < 0:
+            raise RuntimeError("PyBullet could not connect (GUI mode needs a display)")
+        try:
+            self._build_world(colors)
+        except Exception:
+            p.disconnect(self._client)
+            raise
+        self.reset(self._default_positions())
+
+    # ---------------------------------------------------------------- construction
+    def _per_drone_params(self, params):
+        if params is None:
+            params = TelloParams.from_urdf()
+        if isinstance(params, TelloParams):
+            return [params] * self.n_drones
+        params = list(params)
+        if len(params) != self.n_drones or not all(isinstance(prm, TelloParams) for prm in params):
+            raise ValueError(f"params must be None, a TelloParams or a list of {self.n_drones} TelloParams")
+        return params
+
+    def _build_world(self, colors):
+        c = self._client
+        p.setGravity(0, 0, -GRAVITY, physicsClientId=c)
+        p.setTimeStep(self.dt, physicsClientId=c)
+        self._labels = {}
+        for label, centre, half in self.arena.slabs():
+            shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
+            visual = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=(0.8, 0.8, 0.78, 1.0)
+                                         if label == "floor" else (0.92, 0.92, 0.9, 0.3), physicsClientId=c)
+            body = p.createMultiBody(0, shape, visual, centre, physicsClientId=c)
+            self._labels[body] = label
+        self.target_id = p.loadURDF(str(urdf_path("target_box.urdf")), self.arena.target_position,
+                                    useFixedBase=True, physicsClientId=c)
+        self._labels[self.target_id] = "target"
+        self._target_top = self.arena.target_position[2] + self.arena.target_half_extent
+        for body in self._labels:
+            p.setCollisionFilterGroupMask(body, -1, _STATIC_GROUP, _DRONE_GROUP, physicsClientId=c)
+        tello = str(urdf_path("tello.urdf"))
+        self.drone_ids = []
+        for i, prm in enumerate(self.params):
+            # Props are visual only: merging the fixed prop links keeps each drone a single rigid body.
+            with _native_stdout_silenced():  # the merge reports each link on the C library's stdout
+                body = p.loadURDF(tello, (0.0, 0.0, 1.0), flags=p.URDF_MERGE_FIXED_LINKS, physicsClientId=c)
+            p.changeDynamics(body, -1, mass=prm.mass, localInertiaDiagonal=(prm.ixx, prm.iyy, prm.izz),
+                             linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+            p.setCollisionFilterGroupMask(body, -1, _DRONE_GROUP, _STATIC_GROUP | _DRONE_GROUP,
+                                          physicsClientId=c)
+            color = colors[i] if colors is not None else (RUNNER_COLOR if i == 0 else CHASER_COLOR)
+            p.changeVisualShape(body, -1, rgbaColor=color, physicsClientId=c)
+            self._labels[body] = i
+            self.drone_ids.append(body)
+
+    def _default_positions(self):
+        return np.column_stack([np.linspace(-0.5, 0.5, self.n_drones) * (self.n_drones > 1),
+                                np.zeros(self.n_drones), np.ones(self.n_drones)])
+
+    # ---------------------------------------------------------------- episode control
+    def reset(self, positions, yaws=None, velocities=None, target=None) -> SimState:
+        """Place the drones (and optionally the target box centre) and start every motor at hover rpm.
+
+        positions (n, 3) m inside the room, yaws (n,) rad (default 0), velocities (n, 3) m/s world frame
+        (default 0), target (3,) m. Nothing changes if any argument is invalid.
+        """
+        n = self.n_drones
+        positions = _checked(positions, (n, 3), "positions")
+        yaws = np.zeros(n) if yaws is None else _checked(yaws, (n,), "yaws")
+        velocities = np.zeros((n, 3)) if velocities is None else _checked(velocities, (n, 3), "velocities")
+        if not self.arena.contains(positions):
+            raise ValueError(f"positions must lie inside the room {self.arena.bounds().tolist()}, got "
+                             f"{positions.tolist()}")
+        if target is not None:
+            target = _checked(target, (3,), "target")
+            if not self.arena.contains(target, margin=self.arena.target_half_extent):
+                raise ValueError(f"target must lie inside the room {self.arena.bounds().tolist()}, got "
+                                 f"{target.tolist()}")
+            p.resetBasePositionAndOrientation(self.target_id, target.tolist(), (0, 0, 0, 1),
+                                              physicsClientId=self._client)
+            self._target_top = float(target[2]) + self.arena.target_half_extent
+        for body, pos, yaw, vel in zip(self.drone_ids, positions, yaws, velocities):
+            quat = p.getQuaternionFromEuler((0.0, 0.0, float(yaw)))
+            p.resetBasePositionAndOrientation(body, pos.tolist(), quat, physicsClientId=self._client)
+            p.resetBaseVelocity(body, vel.tolist(), (0.0, 0.0, 0.0), physicsClientId=self._client)
+        hover = np.array([prm.hover_rpm for prm in self.params])[:, None]
+        self._rpm[:] = hover
+        self._rpm_cmd[:] = hover
+        self._cmd[:] = 0.0
+        self._integral[:] = 0.0
+        self._substep_count = 0
+        self._contacts = set()
+        self._read_states()
+        return self.state
+
+    def step(self, vel_cmd) -> None:
+        """Fly one control step with velocity commands (n, 4): body (yaw-frame, FLU) vx, vy, vz [m/s] and yaw
+        rate [rad/s], tracked by each drone's onboard controller (clipped at its vmax / yaw_rate_max)."""
+        self._cmd[:] = _checked(vel_cmd, (self.n_drones, 4), "vel_cmd")
+        self._advance(self._flags | kernel.CONTROLLER)
+
+    def step_rpm(self, rpm) -> None:
+        """Fly one control step with motor speed commands (n, 4) [rpm] in [0, max_rpm], through the motor lag."""
+        rpm = _checked(rpm, (self.n_drones, 4), "rpm")
+        max_rpm = np.array([prm.max_rpm for prm in self.params])[:, None]
+        if np.any(rpm < 0) or np.any(rpm > max_rpm):
+            raise ValueError(f"rpm must lie in [0, max_rpm] = [0, {max_rpm.ravel().tolist()}], got {rpm.tolist()}")
+        self._rpm_cmd[:] = rpm
+        self._advance(self._flags)
+
+    def _advance(self, flags):
+        c = self._client
+        apply_force, apply_torque, world = p.applyExternalForce, p.applyExternalTorque, p.WORLD_FRAME
+        step, contact_points = p.stepSimulation, p.getContactPoints
+        ground = flags & kernel.GROUND
+        self._contacts = set()
+        for _ in range(self.substeps):
+            if ground:
+                self._measure_rotor_height()
+            kernel.substep(self._param_rows, self._state, self._cmd, self._rpm_cmd, self._rpm, self._integral,
+                           self._ray_fraction, self._ray_length, flags, self.dt, GRAVITY, self._wrench)
+            for body, w, pos in zip(self.drone_ids, self._wrench.tolist(), self._pos_rows):
+                apply_force(body, -1, w[0:3], pos, world, c)
+                apply_torque(body, -1, w[3:6], world, c)
+            step(c)
+            self._substep_count += 1
+            touching = contact_points(physicsClientId=c)
+            if touching:
+                self._record_contacts(touching)
+            self._read_states()
+
+    def _read_states(self):
+        c = self._client
+        get_pose, get_velocity = p.getBasePositionAndOrientation, p.getBaseVelocity
+        rows, positions = [], []
+        for body in self.drone_ids:
+            pos, orn = get_pose(body, c)
+            lin, ang = get_velocity(body, c)
+            rows.append(pos + orn + lin + ang)
+            positions.append(pos)
+        self._state[:] = rows
+        self._pos_rows = positions
+
+    def _measure_rotor_height(self):
+        """Cast a ray straight down from each drone that could be within ray range of the floor or the target's
+        top (walls and ceiling cannot be below a drone); the kernel turns hit fractions into rotor heights."""
+        reach = self._ray_length
+        lowest = max(0.0, self._target_top) + reach
+        if not any(pos[2] < lowest for pos in self._pos_rows):
+            self._ray_fraction.fill(1.0)
+            return
+        hits = p.rayTestBatch(self._pos_rows, [(x, y, z - reach) for x, y, z in self._pos_rows], numThreads=1,
+                              collisionFilterMask=_STATIC_GROUP, physicsClientId=self._client)
+        self._ray_fraction[:] = [hit[2] for hit in hits]
+
+    def _record_contacts(self, touching):
+        labels = self._labels
+        for point in touching:
+            a, b = labels.get(point[1]), labels.get(point[2])
+            if isinstance(a, str) and isinstance(b, str):
+                continue
+            if isinstance(a, str):
+                a, b = b, a
+            self._contacts.add((min(a, b), max(a, b)) if isinstance(b, int) else (a, b))
+
+    # ---------------------------------------------------------------- read-out
+    @property
+    def state(self) -> SimState:
+        """The drones' state after the last step (a snapshot: later steps do not change it)."""
+        s = self._state
+        rpy, ang_vel = np.empty((self.n_drones, 3)), np.empty((self.n_drones, 3))
+        kernel.attitude_readout(s, rpy, ang_vel)
+        return SimState(pos=s[:, kernel.POS:kernel.POS + 3].copy(), vel=s[:, kernel.VEL:kernel.VEL + 3].copy(),
+                        quat=s[:, kernel.QUAT:kernel.QUAT + 4].copy(), rpy=rpy, ang_vel=ang_vel,
+                        rpm=self._rpm.copy(), t=self._substep_count / self.pyb_hz)
+
+    @property
+    def contacts(self) -> list:
+        """What touched during the last step: (i, j) drone pairs with i < j and (i, label) with label in
+        "wall", "floor", "ceiling", "target"; sorted, each pair once."""
+        return sorted(self._contacts, key=lambda pair: (pair[0], str(pair[1])))
+
+    @property
+    def client(self) -> int:
+        """The PyBullet physics client id (for rendering)."""
+        return self._client
+
+    def close(self):
+        if self._client is not None and p.isConnected(self._client):
+            p.disconnect(self._client)
+        self._client = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+@contextlib.contextmanager
+def _native_stdout_silenced():
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _checked(value, shape, name) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a numeric array of shape {shape}, got {value!r}") from None
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (no NaN or inf), got {arr.tolist()}")
+    return arr
