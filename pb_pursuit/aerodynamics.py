@@ -36,7 +36,10 @@ def downwash_force(dz, dr, upper_thrust, upper_prop_radius, lower_prop_radius, c
         F = coeff * rho * A_lower * v(dz, dr)^2 = coeff * T/2 * (A_lower/A_upper) * (r0/r)^2 * exp(-2 (dr/r)^2)
 
     Finite at every separation (at most coeff * T/2 just under the rotor), zero for a drone that is not below
-    (dz <= 0), and decreasing in both dz and dr. 0.5 m under a hovering Tello: 16% of its weight.
+    (dz <= 0), decreasing with dr at every height, with dz straight below, and along the line joining the
+    drones as they move apart. (At a fixed sideways offset beyond 0.7 r the spreading wake reaches further
+    down, as a real jet does; the force there is under e^-1 of the centre-line value.) 0.5 m under a hovering
+    Tello it is 16% of the lower Tello's weight; 1 m to the side, 0 to within 1e-9.
     """
     if dz <= 0.0 or upper_thrust <= 0.0:
         return 0.0

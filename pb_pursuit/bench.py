@@ -22,15 +22,17 @@ FLOOR_ENV = "PB_PURSUIT_FLOOR"
 
 
 def find_floor_script(explicit: str | None = None) -> Path:
-    """The floor script: ``explicit``, else $PB_PURSUIT_FLOOR, else shared/bench/pybullet_floor.py beside the
-    checkout or the working directory."""
-    candidates = [explicit] if explicit else []
-    if os.environ.get(FLOOR_ENV):
-        candidates.append(os.environ[FLOOR_ENV])
+    """The floor script: ``explicit`` (which must exist), else $PB_PURSUIT_FLOOR, else
+    shared/bench/pybullet_floor.py beside the checkout or the working directory."""
+    if explicit:
+        if not Path(explicit).is_file():
+            raise FileNotFoundError(f"floor script {explicit} does not exist")
+        return Path(explicit)
+    candidates = [os.environ[FLOOR_ENV]] if os.environ.get(FLOOR_ENV) else []
     for root in (Path(__file__).resolve().parents[1], Path.cwd()):
         candidates += [root / "shared/bench/pybullet_floor.py", root.parent / "shared/bench/pybullet_floor.py"]
     for candidate in candidates:
-        if candidate and Path(candidate).is_file():
+        if Path(candidate).is_file():
             return Path(candidate)
     raise FileNotFoundError(f"pybullet_floor.py not found (looked at {', '.join(map(str, candidates))}); "
                             f"pass --floor PATH or set ${FLOOR_ENV}")

@@ -26,8 +26,9 @@ log = logging.getLogger(__name__)
 RUNNER_COLOR = (0.95, 0.95, 0.95, 1.0)
 CHASER_COLOR = (0.15, 0.35, 0.95, 1.0)
 # Collision filter groups: the room and the target touch only drones (never each other, which would cost a
-# narrow-phase test per substep); ground-effect rays see only the room and the target.
-_STATIC_GROUP, _DRONE_GROUP = 1, 2
+# narrow-phase test per substep); ground-effect rays see only the room and the target. Drones take group 1
+# because a ray belongs to group 1 and a body is only hit by rays its mask admits.
+_DRONE_GROUP, _STATIC_GROUP = 1, 2
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,0 +1,99 @@
+"""The `pb-pursuit` command line: one entry point, a subcommand per job."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import Progress
+from rich.table import Table
+
+console = Console()
+
+
+def _table(title: str, rows: list[dict]) -> Table:
+    table = Table(title=title)
+    for key in rows[0]:
+        table.add_column(escape(key), justify="left" if isinstance(rows[0][key], str) else "right")
+    for row in rows:
+        table.add_row(*(f"{v:.3f}" if isinstance(v, float) else str(v) for v in row.values()))
+    return table
+
+
+def _write_json(path: str | None, data: dict) -> None:
+    if path:
+        target = Path(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_name(target.name + ".tmp")
+        tmp.write_text(json.dumps(data, indent=2))
+        os.replace(tmp, target)
+
+
+def cmd_demo(args) -> int:
+    from pb_pursuit import demo
+
+    with Progress(console=console, transient=True) as progress:
+        task = progress.add_task("flying three Tellos", total=len(demo.MANOEUVRE))
+        flight = demo.fly(physics=args.physics, progress=lambda: progress.advance(task))
+    rows = demo.summary_rows(flight)
+    console.print(_table(f"Demo: {flight['t'][-1]:.1f} s, physics={args.physics}", rows))
+    png = demo.plot(flight, Path(args.out) / "trajectories.png")
+    console.print(escape(f"contacts: {flight['contacts'] or 'none'}"))
+    console.print(f"plot: {png}")
+    _write_json(args.json, {"duration_s": float(flight["t"][-1]), "drones": rows})
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from pb_pursuit.bench import run_bench
+
+    with Progress(console=console, transient=True) as progress:
+        task = progress.add_task("floor vs simulator", total=args.repeats)
+        try:
+            result = run_bench(drones=args.drones, physics=args.physics, steps=args.steps, repeats=args.repeats,
+                               floor_script=args.floor, progress=lambda: progress.advance(task))
+        except FileNotFoundError as exc:
+            console.print(f"[red]{exc}[/red]")
+            return 2
+    console.print(_table(f"{result['drones']} drones, physics={result['physics']}, "
+                         f"{result['pyb_hz']}/{result['ctrl_hz']} Hz (best of {args.repeats})", [
+        {"what": "PyBullet floor", "control steps/s": result["floor_ctrl_steps_per_s"], "vs floor": 1.0},
+        {"what": "Simulator", "control steps/s": result["simulator_ctrl_steps_per_s"],
+         "vs floor": result["simulator_vs_floor"]},
+    ]))
+    _write_json(args.json, result)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pb-pursuit", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    demo = sub.add_parser("demo", help="fly three Tellos headless through a manoeuvre; table and PNG plot")
+    demo.add_argument("--out", default="runs/demo", help="folder for trajectories.png (default runs/demo)")
+    demo.add_argument("--physics", default="full", choices=["pyb", "drag", "downwash", "ground", "full"])
+    demo.add_argument("--json", metavar="PATH", help="also write the table as JSON")
+    demo.set_defaults(func=cmd_demo)
+
+    bench = sub.add_parser("bench", help="Simulator control steps/s as a fraction of the PyBullet floor")
+    bench.add_argument("--drones", type=int, default=3)
+    bench.add_argument("--physics", default="full", choices=["pyb", "drag", "downwash", "ground", "full"])
+    bench.add_argument("--steps", type=int, default=3000, help="control steps per measurement")
+    bench.add_argument("--repeats", type=int, default=3, help="alternating measurements; the best counts")
+    bench.add_argument("--floor", metavar="PATH", help="pybullet_floor.py (default: ../shared/bench/)")
+    bench.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
+    bench.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

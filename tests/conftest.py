@@ -1,0 +1,34 @@
+import numpy as np
+import pytest
+
+from pb_pursuit import Simulator, TelloParams
+
+
+@pytest.fixture(scope="session")
+def tello():
+    return TelloParams.from_urdf()
+
+
+@pytest.fixture
+def make_sim():
+    """Simulator factory; every simulator made is closed after the test."""
+    made = []
+
+    def make(n=1, **kwargs):
+        sim = Simulator(n, **kwargs)
+        made.append(sim)
+        return sim
+
+    yield make
+    for sim in made:
+        sim.close()
+
+
+def fly(sim, cmd, seconds):
+    """Step a constant velocity command; returns the states after each step."""
+    cmd = np.asarray(cmd, dtype=float).reshape(sim.n_drones, 4)
+    states = []
+    for _ in range(round(seconds * sim.ctrl_hz)):
+        sim.step(cmd)
+        states.append(sim.state)
+    return states
