@@ -46,8 +46,13 @@ def floor_ctrl_steps_per_s(script: Path, drones: int, pyb_hz: int, ctrl_hz: int,
 
 
 def simulator_ctrl_steps_per_s(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, steps: int) -> float:
-    """Control steps per second of the Simulator flying its drones through a slow manoeuvre."""
+    """Control steps per second of the Simulator flying its drones through a slow manoeuvre.
+
+    The drones fly between 0.3 and 1.7 m, so the lowest is in ground-effect range and its ray is cast every
+    substep, and each flies over another's wake: no effect is skipped."""
     with Simulator(drones, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz, seed=0) as sim:
+        sim.reset(np.column_stack([np.linspace(-1.0, 1.0, drones) * 0.2, np.zeros(drones),
+                                   np.linspace(0.3, 1.7, drones)]))
         cmd = np.zeros((drones, 4))
         sim.step(cmd)  # compile / load the kernel outside the timing
         start = time.perf_counter()

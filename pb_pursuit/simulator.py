@@ -243,12 +243,15 @@ class Simulator:
         top (walls and ceiling cannot be below a drone); the kernel turns hit fractions into rotor heights."""
         reach = self._ray_length
         lowest = max(0.0, self._target_top) + reach
-        if not any(pos[2] < lowest for pos in self._pos_rows):
-            self._ray_fraction.fill(1.0)
+        low = [i for i, pos in enumerate(self._pos_rows) if pos[2] < lowest]
+        self._ray_fraction.fill(1.0)
+        if not low:
             return
-        hits = p.rayTestBatch(self._pos_rows, [(x, y, z - reach) for x, y, z in self._pos_rows], numThreads=1,
+        starts = [self._pos_rows[i] for i in low]
+        hits = p.rayTestBatch(starts, [(x, y, z - reach) for x, y, z in starts], numThreads=1,
                               collisionFilterMask=_STATIC_GROUP, physicsClientId=self._client)
-        self._ray_fraction[:] = [hit[2] for hit in hits]
+        for i, hit in zip(low, hits):
+            self._ray_fraction[i] = hit[2]
 
     def _record_contacts(self, touching):
         labels = self._labels
