@@ -40,12 +40,14 @@ def quat_to_rot(q, out):
 
 
 @numba.njit(cache=True)
-def substep(params, state, cmd, rpm_cmd, rpm, integral, ray_fraction, ray_length, flags, dt, gravity, wrench):
+def substep(params, state, cmd, rpm_cmd, rpm, integral, armed, ray_fraction, ray_length, flags, dt, gravity,
+            wrench):
     """Advance motors and controller by ``dt`` and write each drone's world wrench [F (3), tau (3)] to ``wrench``.
 
     params (n, N_COLUMNS), state (n, 13), cmd (n, 4) velocity commands, rpm_cmd (n, 4) motor commands (written
     by the controller when ``flags & CONTROLLER``, else read as given), rpm (n, 4) actual speeds (updated),
-    integral (n, 3) controller integrators (updated), ray_fraction (n,) where the downward ray of length
+    integral (n, 3) controller integrators (updated), armed (n,) False for drones whose motors are cut
+    (commanded to 0 rpm whatever the input), ray_fraction (n,) where the downward ray of length
     ray_length from each centre of mass hit the surface below (1: nothing in range). Gravity is PyBullet's; the
     wrench holds everything else.
     """
@@ -64,7 +66,9 @@ def substep(params, state, cmd, rpm_cmd, rpm, integral, ray_fraction, ray_length
         omega_world = state[i, ANG:ANG + 3]
         for a in range(3):
             omega_body[a] = rot[0, a] * omega_world[0] + rot[1, a] * omega_world[1] + rot[2, a] * omega_world[2]
-        if flags & CONTROLLER:
+        if not armed[i]:
+            rpm_cmd[i, :] = 0.0
+        elif flags & CONTROLLER:
             velocity_controller(p, rot, vel, omega_body, cmd[i], integral[i], dt, gravity, rpm_cmd[i])
         ge = 1.0
         if flags & GROUND and ray_fraction[i] < 1.0:

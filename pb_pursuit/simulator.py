@@ -91,6 +91,7 @@ class Simulator:
         self._rpm_cmd = np.zeros((n, 4))
         self._rpm = np.zeros((n, 4))
         self._integral = np.zeros((n, 3))
+        self._armed = np.ones(n, dtype=bool)
         self._ray_fraction = np.ones(n)
         self._wrench = np.zeros((n, 6))
         self._ray_length = max(prm.ground_effect_height for prm in self.params)
@@ -185,6 +186,7 @@ class Simulator:
         self._rpm_cmd[:] = hover
         self._cmd[:] = 0.0
         self._integral[:] = 0.0
+        self._armed[:] = True
         self._substep_count = 0
         self._contacts = set()
         self._read_states()
@@ -205,6 +207,14 @@ class Simulator:
         self._rpm_cmd[:] = rpm
         self._advance(self._flags)
 
+    def cut_motors(self, drones) -> None:
+        """Stop the motors of the drones selected by ``drones`` ((n,) bool mask) until the next reset, as a
+        crashed drone's firmware does; the others fly on."""
+        mask = np.asarray(drones)
+        if mask.shape != (self.n_drones,) or mask.dtype != bool:
+            raise ValueError(f"drones must be a boolean mask of shape ({self.n_drones},), got {mask!r}")
+        self._armed &= ~mask
+
     def _advance(self, flags):
         c = self._client
         apply_force, apply_torque, world = p.applyExternalForce, p.applyExternalTorque, p.WORLD_FRAME
@@ -215,7 +225,7 @@ class Simulator:
             if ground:
                 self._measure_rotor_height()
             kernel.substep(self._param_rows, self._state, self._cmd, self._rpm_cmd, self._rpm, self._integral,
-                           self._ray_fraction, self._ray_length, flags, self.dt, GRAVITY, self._wrench)
+                           self._armed, self._ray_fraction, self._ray_length, flags, self.dt, GRAVITY, self._wrench)
             for body, w, pos in zip(self.drone_ids, self._wrench.tolist(), self._pos_rows):
                 apply_force(body, -1, w[0:3], pos, world, c)
                 apply_torque(body, -1, w[3:6], world, c)

@@ -1,0 +1,72 @@
+"""Gymnasium views of the game for the runner: ``pb_pursuit/Runner-v0`` (vs N chasers driven by a policy) and
+``pb_pursuit/RunnerNav-v0`` (stage S0: the runner alone, random target).
+
+Observation, action, reward, start and end are the runner's in `pb_pursuit.pursuit_evasion_v0`; ``info``
+carries the same keys as ``infos["runner"]`` there ("pos", "target", and "outcome" at the end). The episode
+terminates on "reached", "captured" or "runner_crash" and is truncated on "timeout". Arguments:
+``chaser_policy`` (a name for `pb_pursuit.policies.load` or an object with ``act`` and ``frame``), ``n_chasers``
+(2; RunnerNav: 0), ``scenario``, and every game setting.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+
+from pb_pursuit import game, policies
+from pb_pursuit.pursuit_evasion_v0 import PursuitEvasionEnv
+
+
+class RunnerEnv(gym.Env):
+    metadata = {"render_modes": []}
+
+    def __init__(self, chaser_policy="pid", n_chasers: int = 2, scenario="random", render_mode=None,
+                 **game_config):
+        self.game = PursuitEvasionEnv(n_chasers=n_chasers, scenario=scenario, render_mode=render_mode,
+                                      **game_config)
+        cfg = self.game.config
+        if isinstance(chaser_policy, str):
+            chaser_policy = policies.load(chaser_policy, role="chaser", n_chasers=cfg.n_chasers,
+                                          act_dim=cfg.action_dim)
+        self.chaser_policy = chaser_policy
+        self._chaser_config = dataclasses.replace(cfg, frame=getattr(chaser_policy, "frame", cfg.frame),
+                                                  velocities=False, history=1)
+        self.observation_space = self.game.observation_space("runner")
+        self.action_space = self.game.action_space("runner")
+        self.render_mode = render_mode
+
+    @property
+    def sim(self):
+        return self.game.sim
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        if seed is not None and hasattr(self.chaser_policy, "rng"):
+            self.chaser_policy.rng = np.random.default_rng(seed + 1)
+        obs, infos = self.game.reset(seed=seed, options=options)
+        return obs["runner"], infos["runner"]
+
+    def step(self, action):
+        actions = {"runner": action}
+        chasers = [a for a in self.game.agents if a != "runner"]
+        if chasers:
+            state = self.game.sim.state
+            frames = game.observation_frames(self._chaser_config, self.game.target, state.pos, state.vel,
+                                             state.rpy[:, 2])
+            width = self._chaser_config.frame_width("chaser")
+            index = [self.game.possible_agents.index(a) for a in chasers]
+            chosen = self.chaser_policy.act(frames[index, :width])
+            actions.update(zip(chasers, chosen))
+        obs, rewards, terms, truncs, infos = self.game.step(actions)
+        return obs["runner"], rewards["runner"], terms["runner"], truncs["runner"], infos["runner"]
+
+    def close(self):
+        self.game.close()
+
+
+class RunnerNavEnv(RunnerEnv):
+    def __init__(self, scenario="random", render_mode=None, **game_config):
+        game_config.pop("n_chasers", None)
+        super().__init__(chaser_policy="random", n_chasers=0, scenario=scenario, render_mode=render_mode,
+                         **game_config)

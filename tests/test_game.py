@@ -1,0 +1,205 @@
+"""The game's rules with scripted placements, the observation layout, the API suites and the baselines."""
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+import pb_pursuit  # noqa: F401  (registers the Gymnasium ids)
+from pb_pursuit import game, policies, pursuit_evasion_v0
+from pb_pursuit.game import Spawn
+
+
+def placed(target, runner, chasers, yaws=None):
+    chasers = np.asarray(chasers, dtype=float).reshape(-1, 3)
+    spawn = Spawn(np.asarray(target, float), np.asarray(runner, float), chasers,
+                  np.zeros(len(chasers) + 1) if yaws is None else np.asarray(yaws, float))
+    return lambda rng, config: spawn
+
+
+def run(env, actions_for, steps=1000):
+    """Step until the episode ends; returns the last step's (rewards, terminations, truncations, infos) and
+    the summed rewards."""
+    totals = {a: 0.0 for a in env.agents}
+    for _ in range(steps):
+        _, rewards, terms, truncs, infos = env.step({a: actions_for(a) for a in env.agents})
+        for a, r in rewards.items():
+            totals[a] += r
+        if not env.agents:
+            return rewards, terms, truncs, infos, totals
+    raise AssertionError("episode did not end")
+
+
+@pytest.fixture
+def make_env():
+    made = []
+
+    def make(**kwargs):
+        env = pursuit_evasion_v0.parallel_env(**kwargs)
+        made.append(env)
+        return env
+
+    yield make
+    for env in made:
+        env.close()
+
+
+def test_runner_next_to_the_target_reaches_it(make_env):
+    env = make_env(n_chasers=1, scenario=placed([0, 0.6, 1], [0, 0, 1], [[-2, -2, 2]]))
+    env.reset(seed=0)
+    rewards, terms, _, infos, _ = run(env, lambda a: np.array([0, 1, 0, 0]) if a == "runner" else np.zeros(4))
+    assert infos["runner"]["outcome"] == infos["chaser_0"]["outcome"] == "reached"
+    assert all(terms.values())
+    assert rewards["runner"] == pytest.approx(-10 + 1000)
+    assert rewards["chaser_0"] == pytest.approx(-10)
+
+
+def test_chaser_flown_into_the_runner_captures(make_env):
+    env = make_env(n_chasers=2, scenario=placed([2, 2, 2], [0, 0, 1], [[0.8, 0, 1], [-2, -2, 2]]))
+    env.reset(seed=0)
+    rewards, _, _, infos, _ = run(env, lambda a: np.array([-1, 0, 0, 0]) if a == "chaser_0" else np.zeros(4))
+    assert infos["runner"]["outcome"] == "captured"
+    assert rewards["runner"] == pytest.approx(-10 - 1000)
+    assert rewards["chaser_0"] == rewards["chaser_1"] == pytest.approx(-10 + 1000)
+
+
+def test_runner_into_a_wall_crashes_and_the_chasers_win(make_env):
+    env = make_env(n_chasers=1, scenario=placed([-2, -2, 2], [2.0, 0, 1], [[-2, 2, 2]]))
+    env.reset(seed=0)
+    rewards, _, _, infos, _ = run(env, lambda a: np.array([1, 0, 0, 0]) if a == "runner" else np.zeros(4))
+    assert infos["runner"]["outcome"] == "runner_crash"
+    assert rewards["runner"] == pytest.approx(-1010) and rewards["chaser_0"] == pytest.approx(990)
+
+
+def test_idle_episode_times_out_with_the_distance_term(make_env):
+    env = make_env(n_chasers=1, max_steps=1000, scenario=placed([0, 2, 1], [0, -1, 1], [[2, 0, 2]]))
+    env.reset(seed=0)
+    rewards, terms, truncs, infos, totals = run(env, lambda a: np.zeros(4))
+    assert infos["runner"]["outcome"] == "timeout" and all(truncs.values()) and not any(terms.values())
+    d_end = np.linalg.norm(infos["runner"]["target"] - infos["runner"]["pos"])
+    assert rewards["runner"] == pytest.approx(-10 + 1000 * (1 - d_end / 3.0))
+    assert totals["chaser_0"] == pytest.approx(-10000)
+
+
+def test_chaser_into_a_wall_pays_and_leaves_the_game(make_env):
+    env = make_env(n_chasers=2, scenario=placed([-2, -2, 2], [0, 0, 1], [[2.0, 1.5, 1], [-2, 2, 2]]))
+    env.reset(seed=0)
+    for _ in range(200):
+        _, rewards, terms, _, _ = env.step({a: np.array([1, 0, 0, 0]) if a == "chaser_0" else np.zeros(4)
+                                            for a in env.agents})
+        if terms.get("chaser_0"):
+            break
+    assert rewards["chaser_0"] == pytest.approx(-10 - 1000) and rewards["runner"] == pytest.approx(-10)
+    assert env.agents == ["runner", "chaser_1"]
+    for _ in range(10):  # the motors spin down through their lag
+        _, rewards, _, _, _ = env.step({a: np.zeros(4) for a in env.agents})
+        assert "chaser_0" not in rewards
+    assert np.all(env.sim.state.rpm[1] < 100)  # motors cut
+
+
+def test_too_close_penalty_is_paid_once_per_approach(make_env):
+    env = make_env(n_chasers=2, scenario=placed([-2, -2, 2], [2, 2, 1], [[0, 0, 1], [0.6, 0, 1]]))
+    env.reset(seed=0)
+    paid = []
+    for k in range(48):
+        act = {a: np.zeros(4) for a in env.agents}
+        act["chaser_1"] = np.array([-0.5 if k < 20 else 0.0, 0, 0, 0])
+        _, rewards, _, _, _ = env.step(act)
+        paid.append(rewards["chaser_0"])
+    gap = np.linalg.norm(env.sim.state.pos[1] - env.sim.state.pos[2])
+    assert 0.3 < gap < 0.5
+    assert sum(r < -500 for r in paid) == 1  # came within 0.5 m once, stayed there
+    assert paid[-1] == pytest.approx(-10)
+
+
+def test_observations_match_true_positions(make_env):
+    env = make_env(n_chasers=2)
+    obs, infos = env.reset(seed=3)
+    for _ in range(5):
+        obs, _, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+    p = {a: infos[a]["pos"] for a in env.agents}
+    target = infos["runner"]["target"]
+    expected_runner = np.concatenate([target - p["runner"], p["chaser_0"] - p["runner"], p["chaser_1"] - p["runner"]])
+    assert obs["runner"] == pytest.approx(expected_runner, abs=1e-5)
+    expected_c1 = np.concatenate([p["chaser_0"] - p["chaser_1"], p["runner"] - p["chaser_1"]])
+    assert obs["chaser_1"] == pytest.approx(expected_c1, abs=1e-5)
+    assert env.observation_space("runner").shape == (9,) and env.observation_space("chaser_0").shape == (6,)
+
+
+def test_yaw_frame_history_and_velocity_options(make_env):
+    env = make_env(n_chasers=1, frame="yaw", velocities=True, history=3,
+                   scenario=placed([0, 2, 1], [0, 0, 1], [[2, 0, 1]], yaws=[np.pi / 2, 0.0]))
+    obs, _ = env.reset(seed=0)
+    assert obs["runner"].shape == (3 * 9,)
+    newest = obs["runner"][-9:]
+    assert newest[:3] == pytest.approx([2, 0, 0], abs=1e-4)  # the target straight ahead of a runner facing +y
+    assert newest[3:6] == pytest.approx([0, -2, 0], abs=1e-4)  # the chaser to its right
+
+
+def test_parallel_api_and_seed_tests():
+    parallel_api_test(pursuit_evasion_v0.parallel_env(n_chasers=2, max_steps=60), num_cycles=80)
+    parallel_seed_test(lambda: pursuit_evasion_v0.parallel_env(n_chasers=1, max_steps=30))
+
+
+def test_gymnasium_check_env():
+    for env_id, kwargs in (("pb_pursuit/RunnerNav-v0", {}), ("pb_pursuit/Runner-v0", {"chaser_policy": "pid"})):
+        env = gym.make(env_id, max_steps=50, **kwargs)
+        check_env(env.unwrapped)
+        env.close()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"n_chasers": -1}, "n_chasers"), ({"vmax": 0.0}, "vmax"), ({"scenario": "moon"}, "scenario"),
+    ({"runner_vmax": -1.0}, "runner_vmax"), ({"action_dim": 2}, "action_dim"), ({"warp": 9}, "warp"),
+])
+def test_bad_settings_raise_at_construction(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        pursuit_evasion_v0.parallel_env(**kwargs)
+
+
+def test_straight_runner_alone_reaches_the_target():
+    env = gym.make("pb_pursuit/RunnerNav-v0", frame="yaw")
+    pi = policies.load("straight", role="runner", n_chasers=0)
+    outcomes = []
+    for seed in range(20):
+        obs, info = env.reset(seed=seed)
+        done = False
+        while not done:
+            obs, _, term, trunc, info = env.step(pi.act(obs[None])[0])
+            done = term or trunc
+        outcomes.append(info["outcome"])
+    env.close()
+    assert outcomes.count("reached") >= 19
+
+
+def test_pid_chasers_catch_a_straight_runner_sometimes():
+    env = gym.make("pb_pursuit/Runner-v0", chaser_policy="pid", frame="yaw")
+    pi = policies.load("straight", role="runner", n_chasers=2)
+    outcomes = []
+    for seed in range(20):
+        obs, info = env.reset(seed=seed)
+        done = False
+        while not done:
+            obs, _, term, trunc, info = env.step(pi.act(obs[None])[0])
+            done = term or trunc
+        outcomes.append(info["outcome"])
+    env.close()
+    assert 0 < outcomes.count("captured") < 20 and outcomes.count("reached") > 0
+
+
+def test_apf_runner_turns_away_from_a_close_chaser():
+    apf = policies.load("apf", role="runner", n_chasers=1)
+    free = apf.act([[3.0, 0, 0, 0, 2.0, 0]])[0]
+    near = apf.act([[3.0, 0, 0, 0.3, 0.0, 0]])[0]  # a chaser 0.3 m ahead, between runner and target
+    assert free[0] == pytest.approx(1.0) and near[0] < 0
+    with pytest.raises(ValueError, match="plays"):
+        policies.load("pid", role="runner")
+
+
+def test_paper_test_geometry_is_inside_the_room():
+    cfg = game.GameConfig()
+    spawn = game.paper_test_spawn(np.random.default_rng(0), cfg)
+    paper_distance = np.linalg.norm(game.PAPER_TEST_TARGET - game.PAPER_TEST_RUNNER)
+    assert np.linalg.norm(spawn.target - (game.PAPER_TEST_RUNNER + game.PAPER_TEST_SHIFT)) == pytest.approx(paper_distance)
+    assert np.linalg.norm(spawn.runner - (game.PAPER_TEST_RUNNER + game.PAPER_TEST_SHIFT)) <= game.PAPER_TEST_NOISE + 1e-9
+    assert cfg.arena.contains(spawn.target, 0.1) and cfg.arena.contains(spawn.runner, 0.1)
