@@ -1,4 +1,4 @@
-"""`pb-pursuit bench`: Simulator throughput as a fraction of the PyBullet floor, both measured in this run.
+"""`pb-pursuit bench`: Simulator and game-env throughput against the PyBullet floor, all measured in this run.
 
 The floor is ../shared/bench/pybullet_floor.py (what any per-motor drone simulator must do through PyBullet's
 Python API, and nothing else), run as a subprocess with the same drone count and rates. Measurements
@@ -62,16 +62,36 @@ def simulator_ctrl_steps_per_s(drones: int, physics: str, pyb_hz: int, ctrl_hz: 
         return steps / (time.perf_counter() - start)
 
 
+def env_steps_per_s(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, steps: int) -> float:
+    """Steps per second of the PettingZoo game with ``drones - 1`` chasers, every agent hovering."""
+    from pb_pursuit.pursuit_evasion_v0 import parallel_env
+
+    env = parallel_env(n_chasers=drones - 1, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz,
+                       max_steps=steps + 1)
+    try:
+        env.reset(seed=0)
+        actions = {agent: np.zeros(4, dtype=np.float32) for agent in env.agents}
+        env.step(actions)
+        start = time.perf_counter()
+        for _ in range(steps):
+            env.step(actions)
+        return steps / (time.perf_counter() - start)
+    finally:
+        env.close()
+
+
 def run_bench(drones=3, physics="full", pyb_hz=240, ctrl_hz=48, steps=3000, repeats=3, floor_script=None,
               progress=None) -> dict:
     """Alternate floor and Simulator measurements ``repeats`` times; keep the best of each."""
     script = find_floor_script(floor_script)
-    floor, sim = [], []
+    floor, sim, env = [], [], []
     for _ in range(repeats):
         floor.append(floor_ctrl_steps_per_s(script, drones, pyb_hz, ctrl_hz, steps * (pyb_hz // ctrl_hz)))
         sim.append(simulator_ctrl_steps_per_s(drones, physics, pyb_hz, ctrl_hz, steps))
+        env.append(env_steps_per_s(drones, physics, pyb_hz, ctrl_hz, steps))
         if progress:
             progress()
     return {"drones": drones, "physics": physics, "pyb_hz": pyb_hz, "ctrl_hz": ctrl_hz,
             "floor_ctrl_steps_per_s": round(max(floor)), "simulator_ctrl_steps_per_s": round(max(sim)),
-            "simulator_vs_floor": round(max(sim) / max(floor), 3), "floor_script": str(script)}
+            "simulator_vs_floor": round(max(sim) / max(floor), 3), "env_steps_per_s": round(max(env)),
+            "env_vs_simulator": round(max(env) / max(sim), 3), "floor_script": str(script)}

@@ -64,6 +64,8 @@ def cmd_bench(args) -> int:
         {"what": "PyBullet floor", "control steps/s": result["floor_ctrl_steps_per_s"], "vs floor": 1.0},
         {"what": "Simulator", "control steps/s": result["simulator_ctrl_steps_per_s"],
          "vs floor": result["simulator_vs_floor"]},
+        {"what": f"game env (1 runner, {result['drones'] - 1} chasers)", "control steps/s": result["env_steps_per_s"],
+         "vs floor": round(result["env_steps_per_s"] / result["floor_ctrl_steps_per_s"], 3)},
     ]))
     _write_json(args.json, result)
     return 0

@@ -30,6 +30,9 @@ def test_bench_reports_floor_simulator_and_their_ratio(tmp_path):
     assert result["floor_ctrl_steps_per_s"] > 0 and result["simulator_ctrl_steps_per_s"] > 0
     ratio = result["simulator_ctrl_steps_per_s"] / result["floor_ctrl_steps_per_s"]
     assert result["simulator_vs_floor"] == pytest.approx(ratio, abs=2e-3)
+    assert result["env_steps_per_s"] > 0
+    assert result["env_vs_simulator"] == pytest.approx(result["env_steps_per_s"] / result["simulator_ctrl_steps_per_s"],
+                                                       abs=2e-3)
 
 
 def test_bench_with_a_missing_floor_script_names_it(tmp_path, capsys):
