@@ -157,11 +157,11 @@ def test_bad_settings_raise_at_construction(kwargs, match):
         pursuit_evasion_v0.parallel_env(**kwargs)
 
 
-def test_straight_runner_alone_reaches_the_target():
-    env = gym.make("pb_pursuit/RunnerNav-v0", frame="yaw")
-    pi = policies.load("straight", role="runner", n_chasers=0)
+def straight_runner_outcomes(env_id, episodes=20, **kwargs):
+    env = gym.make(env_id, frame="yaw", **kwargs)
+    pi = policies.load("straight", role="runner", n_chasers=env.unwrapped.game.config.n_chasers)
     outcomes = []
-    for seed in range(20):
+    for seed in range(episodes):
         obs, info = env.reset(seed=seed)
         done = False
         while not done:
@@ -169,21 +169,15 @@ def test_straight_runner_alone_reaches_the_target():
             done = term or trunc
         outcomes.append(info["outcome"])
     env.close()
-    assert outcomes.count("reached") >= 19
+    return outcomes
+
+
+def test_straight_runner_alone_reaches_the_target():
+    assert straight_runner_outcomes("pb_pursuit/RunnerNav-v0").count("reached") >= 19
 
 
 def test_pid_chasers_catch_a_straight_runner_sometimes():
-    env = gym.make("pb_pursuit/Runner-v0", chaser_policy="pid", frame="yaw")
-    pi = policies.load("straight", role="runner", n_chasers=2)
-    outcomes = []
-    for seed in range(20):
-        obs, info = env.reset(seed=seed)
-        done = False
-        while not done:
-            obs, _, term, trunc, info = env.step(pi.act(obs[None])[0])
-            done = term or trunc
-        outcomes.append(info["outcome"])
-    env.close()
+    outcomes = straight_runner_outcomes("pb_pursuit/Runner-v0", chaser_policy="pid")
     assert 0 < outcomes.count("captured") < 20 and outcomes.count("reached") > 0
 
 
