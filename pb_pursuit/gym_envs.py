@@ -51,7 +51,7 @@ class RunnerEnv(gym.Env):
         actions = {"runner": action}
         chasers = [a for a in self.game.agents if a != "runner"]
         if chasers:
-            state = self.game.sim.state
+            state = self.game.state  # read once per step, by the game
             frames = game.observation_frames(self._chaser_config, self.game.target, state.pos, state.vel,
                                              state.rpy[:, 2])
             width = self._chaser_config.frame_width("chaser")

@@ -106,6 +106,7 @@ class PursuitEvasionEnv(ParallelEnv):
                                        np.full(cfg.n_drones, cfg.omega_max)])
         self._np_random = np.random.default_rng()
         self._history = None
+        self.state = None  # the simulator's state after the last reset or step
 
     def observation_space(self, agent):
         return self._observation_spaces[agent]
@@ -127,7 +128,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self._steps = 0
         self._start_distance = float(np.linalg.norm(self.target - positions[0]))
         self._cmd = np.zeros((self.config.n_drones, 4))
-        state = self.sim.state
+        self.state = state = self.sim.state
         frame = self._frames(state)
         self._history = np.repeat(frame[:, None, :], self.config.history, axis=1)
         return self._observations(), self._infos(state)
@@ -148,7 +149,7 @@ class PursuitEvasionEnv(ParallelEnv):
         cmd *= self._scale
         self.sim.step(cmd)
         self._steps += 1
-        state = self.sim.state
+        self.state = state = self.sim.state
         result = game.judge(self.config, self.sim.contacts, state.pos, self.target, self._active,
                             self._too_close, self._start_distance, self._steps)
         live = list(self.agents)
