@@ -4,7 +4,7 @@ EXTRAS = {
     "train": ["torch>=2.2,<2.15", "stable-baselines3>=2.3", "onnx>=1.15", "onnxruntime>=1.17"],
     "sim2real": ["opencv-python-headless>=4.8", "pupil-apriltags>=1.0.4", "motioncapture>=1.0a1"],
     "ray": ["ray>=2.9"],
-    "dev": ["pytest>=7.4", "hypothesis>=6.90", "pupil-apriltags>=1.0.4"],
+    "dev": ["pytest>=7.4", "hypothesis>=6.90", "pupil-apriltags>=1.0.4", "opencv-python-headless>=4.8"],
 }
 EXTRAS["all"] = sorted({req for reqs in EXTRAS.values() for req in reqs})
 
