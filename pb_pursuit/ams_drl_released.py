@@ -1,0 +1,344 @@
+"""The AMS-DRL authors' released policies (``runner.onnx``, ``chaser.onnx``: Unity ML-Agents exports) as
+pb_pursuit policies: the game's observations go in, the game's normalised actions come out.
+
+The released graphs (see NOTES.md beside them) read ``obs_0`` and answer ``continuous_actions`` (batch, 3):
+runner: [p_r - p_g, p_r - p_c1, p_r - p_c2] (9, two chasers only); chaser i: [p_ci - p_r, p_ci - p_cj,
+|p_ci - p_cj|] (7, one teammate only). `ReleasedPolicy` builds these from the game's observations (each
+drone's yaw frame, ``frame = "yaw"``: the drones' headings during the flights are unknown, and the flights
+flew no yaw) with every 3-vector expressed in the released frame by the axis convention ``axes``, and maps
+the released action ``a`` back through the authors' flight script: Twist ``linear = (a[1], a[2], a[0])``, their
+Tello driver's sticks roll = linear.x, pitch = linear.y, throttle = linear.z, each times ``stick_scale`` (0.5:
+a full-scale action was half stick), and the Tello's stick axes (roll right, pitch forward, throttle up), so
+that in the body yaw frame FLU: vx = pitch, vy = -roll, vz = throttle, yaw rate 0. A stick value is a
+normalised action (full stick = vmax).
+
+The axis convention is the one unknown of the flights: how the frame the observations were expressed in sat
+relative to the drone (the Unity training frame is left-handed and Y up, the mocap's was re-ordered by the
+flight script, and the drones' headings on the floor are not recorded). ``axes`` is a signed permutation
+written as three signed axes of our yaw frame, one per released axis: "-y+z+x" means released x = -y
+(right), released y = +z (up), released z = +x (forward). The action side needs no such parameter because
+the sticks act in the drone's own frame; ``axes`` is the relation between the two. Applying one signed
+permutation to both sides instead (observations in, its transpose on the flight-script Twist) cancels out of
+the closed loop, which then couples the network's axes 1 and 2 the wrong way round (it moves a[2] along its
+observation axis 2, the flight script sends a[2] to pitch): measured, 0 of 5 episodes reached for each of 8
+conventions tried that way, the default among them, all crashing.
+
+Finding (`sweep`: every one of the 48 conventions on the same seeded random spawns of Runner-v0, 1 m/s vmax,
+``python -m pb_pursuit.ams_drl_released``): "-y+z+x" alone works, for both policies. The released runner
+against two hovering chasers reached its target in 10 of 10 episodes (mean final distance 0.27 m, the
+contact distance); the 47 others reached it 5 times in 470 episodes (at most once each), ending 3.0 m from it
+on average, almost all in "runner_crash" (a wall, the floor or the ceiling). Two released chasers against a runner flying
+straight to its target at their own 0.5 m/s captured it in 3 of 6 episodes and came within 0.45 m on
+average (from 2.3 m), every other convention in at most 1 of 6, closest 1.0 to 2.1 m. So the networks
+expect Unity's left-handed frame seen from the drone, x right, y up, z forward, and then the flight-script
+action mapping is consistent with the observations. That is the default.
+
+Noise: the released output is a sample mean + sigma * RandomNormalLike, clipped to +-3 and divided by 3. In
+the original graph the noise is drawn inside onnxruntime: the node has no ``seed`` attribute, so each
+session draws from a generator that onnxruntime seeds once per process (different every run, unless the
+process-wide ``onnxruntime.set_seed`` is called before the session is made), and it cannot be fed. The
+adapter rewires that node, in memory, into a second graph input, so the noise is still N(0, 1) per
+component as in the flights but comes from ``rng`` (seeded by ``seed``, and by the Gymnasium env's reset):
+same seed, same episode. ``deterministic=True`` feeds zeros, i.e. the mean action clip(mu, -3, 3) / 3.
+The default is the stochastic sample the flights used.
+"""
+from __future__ import annotations
+
+import itertools
+import os
+from pathlib import Path
+
+import numpy as np
+
+from pb_pursuit.policy_files import ACT_DIMS, ROLES, onnx_session
+
+ML_AGENTS_INPUT, ML_AGENTS_OUTPUT = "obs_0", "continuous_actions"
+NOISE_INPUT = "noise"
+OBS_WIDTHS = {"runner": 9, "chaser": 7}
+RELEASED_DIR_ENV = "PB_PURSUIT_AMS_DRL_RELEASED"
+RELEASED_DIR = Path("shared") / "reference" / "ams-drl-released"
+_AXIS_LETTERS = "xyz"
+ALL_AXES = tuple(
+    "".join(("+" if s > 0 else "-") + _AXIS_LETTERS[i] for s, i in zip(signs, perm))
+    for perm in itertools.permutations(range(3)) for signs in itertools.product((1, -1), repeat=3)
+)
+DEFAULT_AXES = "-y+z+x"
+DEFAULT_STICK_SCALE = 0.5
+# released action a -> sticks (roll, pitch, throttle) = (a[1], a[2], a[0]) -> FLU (pitch, -roll, throttle)
+FLIGHT_ACTION_TO_FLU = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
+
+
+def is_ml_agents(model) -> bool:
+    """Whether an onnx.ModelProto is an ML-Agents export (input obs_0, output continuous_actions)."""
+    return (any(i.name == ML_AGENTS_INPUT for i in model.graph.input)
+            and any(o.name == ML_AGENTS_OUTPUT for o in model.graph.output))
+
+
+def axes_matrix(axes) -> np.ndarray:
+    """The (3, 3) signed permutation for ``axes`` (a name such as "-y+z+x", or a matrix): row k is released
+    axis k in our yaw frame, so a vector v of ours is ``axes_matrix(axes) @ v`` in the released frame."""
+    if isinstance(axes, str):
+        if axes not in ALL_AXES:
+            raise ValueError(f"axes must be three signed axes such as {DEFAULT_AXES!r} (each of x, y, z once), "
+                             f"got {axes!r}")
+        matrix = np.zeros((3, 3))
+        for row in range(3):
+            sign, letter = axes[2 * row], axes[2 * row + 1]
+            matrix[row, _AXIS_LETTERS.index(letter)] = 1.0 if sign == "+" else -1.0
+        return matrix
+    matrix = np.asarray(axes, dtype=float)
+    if matrix.shape != (3, 3) or not (np.all(np.isin(matrix, (-1.0, 0.0, 1.0)))
+                                      and np.all(np.abs(matrix).sum(axis=0) == 1)
+                                      and np.all(np.abs(matrix).sum(axis=1) == 1)):
+        raise ValueError(f"axes must be a name such as {DEFAULT_AXES!r} or a 3x3 signed permutation matrix, "
+                         f"got {axes!r}")
+    return matrix
+
+
+def axes_name(matrix) -> str:
+    """The name of a signed permutation matrix (inverse of `axes_matrix`)."""
+    m = axes_matrix(matrix)
+    return "".join(("+" if m[r].sum() > 0 else "-") + _AXIS_LETTERS[int(np.flatnonzero(m[r])[0])] for r in range(3))
+
+
+def find_released(role: str) -> Path:
+    """The released ``runner.onnx`` or ``chaser.onnx``: in $PB_PURSUIT_AMS_DRL_RELEASED, else in
+    shared/reference/ams-drl-released beside the checkout or the working directory."""
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+    env_dir = os.environ.get(RELEASED_DIR_ENV)
+    candidates = [Path(env_dir)] if env_dir else []
+    candidates += [Path(__file__).resolve().parents[2] / RELEASED_DIR, Path.cwd().parent / RELEASED_DIR,
+                   Path.cwd() / RELEASED_DIR]
+    for folder in candidates:
+        if (folder / f"{role}.onnx").is_file():
+            return folder / f"{role}.onnx"
+    raise FileNotFoundError(f"{role}.onnx not found in {[str(c) for c in candidates]}; set ${RELEASED_DIR_ENV}")
+
+
+def noise_fed_graph(model) -> bytes:
+    """The released graph with its RandomNormalLike node turned into the input ``noise`` (batch, 3) and only
+    ``continuous_actions`` as output (serialised; ``model`` is left untouched)."""
+    import onnx
+    from onnx.utils import Extractor
+
+    graph_model = onnx.ModelProto()
+    graph_model.CopyFrom(model)
+    graph = graph_model.graph
+    samplers = [n for n in graph.node if n.op_type == "RandomNormalLike"]
+    if len(samplers) != 1:
+        raise ValueError(f"expected one RandomNormalLike node in the released graph, found {len(samplers)}")
+    sampled = samplers[0].output[0]
+    graph.node.remove(samplers[0])
+    for node in graph.node:
+        for k, name in enumerate(node.input):
+            if name == sampled:
+                node.input[k] = NOISE_INPUT
+    graph.input.append(onnx.helper.make_tensor_value_info(NOISE_INPUT, onnx.TensorProto.FLOAT, ["batch", 3]))
+    extracted = Extractor(graph_model).extract_model([ML_AGENTS_INPUT, NOISE_INPUT], [ML_AGENTS_OUTPUT])
+    return extracted.SerializeToString()
+
+
+class ReleasedPolicy:
+    """One of the authors' released policies behind the game's interface (see the module docstring).
+
+    Args:
+        path: the released .onnx file. role: "runner" (obs_0 width 9) or "chaser" (width 7).
+        n_chasers: must be 2, the released layout. act_dim: 3 or 4 (yaw rate 0).
+        seed: seeds ``rng``, which draws the action noise. axes: the axis convention (default
+        `DEFAULT_AXES`, the finding). stick_scale: stick per unit released action (0.5, half stick).
+        deterministic: feed zero noise, i.e. act with the mean. model: the file's onnx.ModelProto if
+        already read.
+    """
+
+    frame = "yaw"
+
+    def __init__(self, path, role: str, n_chasers: int = 2, act_dim: int = 4, seed=None, axes=DEFAULT_AXES,
+                 stick_scale: float = DEFAULT_STICK_SCALE, deterministic: bool = False, intra_op_threads: int = 1,
+                 model=None):
+        if role not in ROLES:
+            raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+        if n_chasers != 2:
+            raise ValueError(f"the released {role} observes exactly two chasers (its layout has one teammate per "
+                             f"chaser and two chaser vectors per runner); n_chasers must be 2, got {n_chasers!r}")
+        if act_dim not in ACT_DIMS:
+            raise ValueError(f"act_dim must be one of {ACT_DIMS}, got {act_dim!r}")
+        if not (isinstance(stick_scale, (int, float)) and np.isfinite(stick_scale) and 0 < stick_scale <= 1):
+            raise ValueError(f"stick_scale must be in (0, 1] (stick per unit released action), got {stick_scale!r}")
+        if not isinstance(deterministic, bool):
+            raise TypeError(f"deterministic must be True or False, got {deterministic!r}")
+        rot = axes_matrix(axes)
+        if model is None:
+            import onnx
+
+            model = onnx.load(path)
+        if not is_ml_agents(model):
+            raise ValueError(f"{path} is not an ML-Agents export (input {ML_AGENTS_INPUT}, output {ML_AGENTS_OUTPUT})")
+        obs_input = next(i for i in model.graph.input if i.name == ML_AGENTS_INPUT)
+        width = obs_input.type.tensor_type.shape.dim[1].dim_value
+        if width != OBS_WIDTHS[role]:
+            played = {w: r for r, w in OBS_WIDTHS.items()}.get(width, "unknown")
+            raise ValueError(f"{path} observes {width} values: a released {played} policy, not a {role} "
+                             f"(released runner: {OBS_WIDTHS['runner']}, chaser: {OBS_WIDTHS['chaser']})")
+        self.path, self.role, self.n_chasers, self.act_dim = Path(path), role, n_chasers, act_dim
+        self.axes, self.stick_scale, self.deterministic = axes_name(rot), float(stick_scale), deterministic
+        self.rng = np.random.default_rng(seed)
+        self.session = onnx_session(noise_fed_graph(model), intra_op_threads)
+        # observation of the game @ _obs_map = released observation, less the chaser's separation norm
+        if role == "runner":
+            self._obs_map = np.kron(np.eye(3), -rot.T)
+        else:  # game [p_cj - p_ci, p_r - p_ci] -> released [p_ci - p_r, p_ci - p_cj]
+            self._obs_map = np.kron(np.array([[0.0, 1.0], [1.0, 0.0]]), -rot.T)
+        self._act_map = np.zeros((3, act_dim))
+        self._act_map[:, :3] = self.stick_scale * FLIGHT_ACTION_TO_FLU.T
+
+    def released_observations(self, obs_batch) -> np.ndarray:
+        """The game's observations (batch, 9 runner | 6 chaser), yaw frame, as the released ``obs_0``."""
+        obs = np.atleast_2d(np.asarray(obs_batch, dtype=float))
+        width = self._obs_map.shape[0]
+        if obs.ndim != 2 or obs.shape[1] != width:
+            raise ValueError(f"obs_batch must have shape (batch, {width}): the {self.role} observation of a game "
+                             f"with 2 chasers, velocities=False, history=1; got {np.shape(obs_batch)}")
+        released = obs @ self._obs_map
+        if self.role == "chaser":
+            released = np.concatenate([released, np.linalg.norm(obs[:, :3], axis=1, keepdims=True)], axis=1)
+        return released.astype(np.float32)
+
+    def game_actions(self, released_actions) -> np.ndarray:
+        """Released actions (batch, 3) in [-1, 1] as the game's normalised (batch, act_dim) actions."""
+        return (np.asarray(released_actions, dtype=float) @ self._act_map).astype(np.float32)
+
+    def released_actions(self, obs_batch) -> np.ndarray:
+        """The released graph's own output (batch, 3) for the game's observations."""
+        obs = self.released_observations(obs_batch)
+        noise = (np.zeros((len(obs), 3), np.float32) if self.deterministic
+                 else self.rng.standard_normal((len(obs), 3), dtype=np.float32))
+        return self.session.run([ML_AGENTS_OUTPUT], {ML_AGENTS_INPUT: obs, NOISE_INPUT: noise})[0]
+
+    def act(self, obs_batch) -> np.ndarray:
+        return self.game_actions(self.released_actions(obs_batch))
+
+    def __repr__(self):
+        return (f"ReleasedPolicy({str(self.path)!r}, role={self.role!r}, axes={self.axes!r}, "
+                f"stick_scale={self.stick_scale}, deterministic={self.deterministic})")
+
+
+class _Parked:
+    """Chasers that hover where they spawned: obstacles the released runner sees but that never chase."""
+
+    frame = "world"
+
+    def __init__(self, act_dim: int):
+        self.act_dim = act_dim
+
+    def act(self, obs_batch):
+        return np.zeros((len(obs_batch), self.act_dim), np.float32)
+
+
+def runner_trial(axes=DEFAULT_AXES, episodes: int = 5, seed: int = 0, deterministic: bool = False,
+                 progress=None, **game_config) -> dict:
+    """The released runner under ``axes`` against two parked chasers on ``episodes`` seeded random spawns
+    of pb_pursuit/Runner-v0: how often it reaches the target and how far from it it ends."""
+    import gymnasium as gym
+
+    act_dim = game_config.setdefault("action_dim", 3)
+    runner = ReleasedPolicy(find_released("runner"), role="runner", act_dim=act_dim, seed=seed, axes=axes,
+                            deterministic=deterministic)
+    env = gym.make("pb_pursuit/Runner-v0", chaser_policy=_Parked(act_dim), n_chasers=2, frame="yaw", **game_config)
+    outcomes, start, final = [], [], []
+    for k in range(episodes):
+        obs, info = env.reset(seed=seed + k)
+        start.append(np.linalg.norm(info["target"] - info["pos"]))
+        done = False
+        while not done:
+            obs, _, term, trunc, info = env.step(runner.act(obs[None])[0])
+            done = term or trunc
+        outcomes.append(info["outcome"])
+        final.append(np.linalg.norm(info["target"] - info["pos"]))
+        if progress:
+            progress()
+    env.close()
+    return {"axes": runner.axes, "reached": outcomes.count("reached") / episodes,
+            "start distance [m]": float(np.mean(start)), "final distance [m]": float(np.mean(final)),
+            "outcomes": outcomes}
+
+
+def chaser_trial(axes=DEFAULT_AXES, episodes: int = 5, seed: int = 0, deterministic: bool = False,
+                 runner_vmax: float = 0.5, progress=None, **game_config) -> dict:
+    """Two released chasers under ``axes`` against a runner flying straight to its target at
+    ``runner_vmax`` (0.5 m/s: the chasers' half stick) on seeded random spawns of pb_pursuit/Runner-v0:
+    how often they capture it, and their closest approach (mean over episodes)."""
+    import gymnasium as gym
+
+    from pb_pursuit.policies import StraightRunner
+
+    act_dim = game_config.setdefault("action_dim", 3)
+    chasers = ReleasedPolicy(find_released("chaser"), role="chaser", act_dim=act_dim, seed=seed, axes=axes,
+                             deterministic=deterministic)
+    env = gym.make("pb_pursuit/Runner-v0", chaser_policy=chasers, n_chasers=2, frame="yaw",
+                   runner_vmax=runner_vmax, **game_config)
+    runner = StraightRunner("runner", 2, act_dim=act_dim)
+    game = env.unwrapped.game
+    outcomes, start, closest = [], [], []
+    for k in range(episodes):
+        obs, _ = env.reset(seed=seed + k)
+        nearest = np.linalg.norm(game.state.pos[1:] - game.state.pos[0], axis=1).min()
+        start.append(nearest)
+        done = False
+        while not done:
+            obs, _, term, trunc, info = env.step(runner.act(obs[None])[0])
+            nearest = min(nearest, np.linalg.norm(game.state.pos[1:] - game.state.pos[0], axis=1).min())
+            done = term or trunc
+        outcomes.append(info["outcome"])
+        closest.append(nearest)
+        if progress:
+            progress()
+    env.close()
+    return {"axes": chasers.axes, "captured": outcomes.count("captured") / episodes,
+            "start gap [m]": float(np.mean(start)), "closest gap [m]": float(np.mean(closest)),
+            "outcomes": outcomes}
+
+
+TRIALS = {"runner": runner_trial, "chaser": chaser_trial}
+
+
+def sweep(role: str = "runner", axes=ALL_AXES, episodes: int = 10, seed: int = 100, progress=None) -> list[dict]:
+    """`runner_trial` or `chaser_trial` for every convention in ``axes`` (default all 48), best first."""
+    if role not in TRIALS:
+        raise ValueError(f"role must be one of {sorted(TRIALS)}, got {role!r}")
+    if not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    rows = [TRIALS[role](a, episodes=episodes, seed=seed, progress=progress) for a in axes]
+    success, distance = ("reached", "final distance [m]") if role == "runner" else ("captured", "closest gap [m]")
+    return sorted(rows, key=lambda r: (-r[success], r[distance]))
+
+
+def main(argv=None) -> int:
+    """``python -m pb_pursuit.ams_drl_released [--role runner|chaser] [--episodes 10] [--json PATH]``: the
+    axis-convention sweep as a table."""
+    import argparse
+    from collections import Counter
+
+    from rich.progress import Progress
+
+    from pb_pursuit.cli import _table, _write_json, console
+
+    parser = argparse.ArgumentParser(prog="python -m pb_pursuit.ams_drl_released", description=main.__doc__)
+    parser.add_argument("--role", default="runner", choices=sorted(TRIALS))
+    parser.add_argument("--episodes", type=int, default=10, help="seeded episodes per convention")
+    parser.add_argument("--seed", type=int, default=100, help="first episode seed")
+    parser.add_argument("--json", metavar="PATH", help="also write the rows as JSON")
+    args = parser.parse_args(argv)
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task(f"released {args.role}, 48 axis conventions", total=48 * args.episodes)
+        rows = sweep(args.role, episodes=args.episodes, seed=args.seed, progress=lambda: bar.advance(task))
+    table_rows = [{**{k: v for k, v in r.items() if k != "outcomes"},
+                   "outcomes": ", ".join(f"{o} {n}" for o, n in Counter(r["outcomes"]).most_common())} for r in rows]
+    console.print(_table(f"Released {args.role}: {args.episodes} episodes per axis convention, seed {args.seed}",
+                         table_rows))
+    _write_json(args.json, {"role": args.role, "episodes": args.episodes, "seed": args.seed, "rows": rows})
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
