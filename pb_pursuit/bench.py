@@ -2,11 +2,13 @@
 
 The floor is ../shared/bench/pybullet_floor.py (what any per-motor drone simulator must do through PyBullet's
 Python API, and nothing else), run as a subprocess with the same drone count and rates. Measurements
-alternate between the two and the best of each is kept, so a burst of load on a shared machine does not
-decide the ratio.
+alternate between the floor and the Simulator, and the game env is timed against the Simulator in alternating
+chunks in one process (same drones, physics, placement and manoeuvre); the best of each is kept, so a burst of
+load on a shared machine does not decide the ratios.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
@@ -19,6 +21,7 @@ import numpy as np
 from pb_pursuit.simulator import Simulator
 
 FLOOR_ENV = "PB_PURSUIT_FLOOR"
+CHUNK = 250  # control steps per timed chunk of the Simulator / game comparison (about 0.1 s each)
 
 
 def find_floor_script(explicit: str | None = None) -> Path:
@@ -45,50 +48,70 @@ def floor_ctrl_steps_per_s(script: Path, drones: int, pyb_hz: int, ctrl_hz: int,
     return float(json.loads(out.strip().splitlines()[-1])["floor_ctrl_steps_per_s"])
 
 
-def simulator_ctrl_steps_per_s(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, steps: int) -> float:
-    """Control steps per second of the Simulator flying its drones through a slow manoeuvre.
-
-    The drones fly between 0.3 and 1.7 m, so the lowest is in ground-effect range and its ray is cast every
-    substep, and each flies over another's wake: no effect is skipped."""
-    with Simulator(drones, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz, seed=0) as sim:
-        sim.reset(np.column_stack([np.linspace(-1.0, 1.0, drones) * 0.2, np.zeros(drones),
-                                   np.linspace(0.3, 1.7, drones)]))
-        cmd = np.zeros((drones, 4))
-        sim.step(cmd)  # compile / load the kernel outside the timing
-        start = time.perf_counter()
-        for k in range(steps):
-            cmd[:, 0] = 0.3 * np.sin(k / ctrl_hz)
-            sim.step(cmd)
-        return steps / (time.perf_counter() - start)
+def bench_positions(drones: int) -> np.ndarray:
+    """Where both timed runs start: the drones between 0.3 and 1.7 m, so the lowest is in ground-effect range
+    and its ray is cast every substep, and each flies over another's wake: no effect is skipped."""
+    return np.column_stack([np.linspace(-1.0, 1.0, drones) * 0.2, np.zeros(drones), np.linspace(0.3, 1.7, drones)])
 
 
-def env_steps_per_s(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, steps: int) -> float:
-    """Steps per second of the PettingZoo game with ``drones - 1`` chasers, every agent hovering."""
+def bench_vx(k: int, ctrl_hz: int) -> float:
+    """The slow manoeuvre both timed runs fly: forward speed [m/s] at control step k."""
+    return 0.3 * np.sin(k / ctrl_hz)
+
+
+def simulator_and_env_steps_per_s(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, steps: int,
+                                  chunk: int = CHUNK) -> tuple[float, float]:
+    """Control steps per second of the bare Simulator and of the PettingZoo game, best chunk of each.
+
+    Both fly the bench manoeuvre from the bench placement side by side in this process, timed in alternating
+    chunks of ``chunk`` steps, so that both see the same load. The game has ``drones - 1`` chasers and the
+    Simulator's target position, and each of its steps returns observations, rewards, outcome checks and infos
+    as a user gets them."""
+    from pb_pursuit.game import Spawn
     from pb_pursuit.pursuit_evasion_v0 import parallel_env
 
-    env = parallel_env(n_chasers=drones - 1, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz,
-                       max_steps=steps + 1)
-    try:
+    positions = bench_positions(drones)
+    env = parallel_env(n_chasers=drones - 1, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz, max_steps=steps + 2,
+                       scenario=lambda rng, config: Spawn(np.asarray(config.arena.target_position), positions[0],
+                                                          positions[1:], np.zeros(drones)))
+    with Simulator(drones, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz, seed=0) as sim, contextlib.closing(env):
+        sim.reset(positions)
         env.reset(seed=0)
-        actions = {agent: np.zeros(4, dtype=np.float32) for agent in env.agents}
-        env.step(actions)
-        start = time.perf_counter()
-        for _ in range(steps):
+        cmd = np.zeros((drones, 4))
+        commands = np.zeros((drones, 4), dtype=np.float32)  # vmax = 1 m/s: the normalised actions are m/s
+        actions = dict(zip(env.agents, commands))
+
+        def fly_simulator(k):
+            cmd[:, 0] = bench_vx(k, ctrl_hz)
+            sim.step(cmd)
+
+        def fly_env(k):
+            commands[:, 0] = bench_vx(k, ctrl_hz)
             env.step(actions)
-        return steps / (time.perf_counter() - start)
-    finally:
-        env.close()
+
+        best = [0.0, 0.0]
+        fly_simulator(0)  # compile / load the kernels outside the timing
+        fly_env(0)
+        for first in range(1, steps + 1, chunk):
+            ks = range(first, min(first + chunk, steps + 1))
+            for i, fly in enumerate((fly_simulator, fly_env)):
+                start = time.perf_counter()
+                for k in ks:
+                    fly(k)
+                best[i] = max(best[i], len(ks) / (time.perf_counter() - start))
+        return best[0], best[1]
 
 
 def run_bench(drones=3, physics="full", pyb_hz=240, ctrl_hz=48, steps=3000, repeats=3, floor_script=None,
               progress=None) -> dict:
-    """Alternate floor and Simulator measurements ``repeats`` times; keep the best of each."""
+    """Alternate floor and Simulator / game measurements ``repeats`` times; keep the best of each."""
     script = find_floor_script(floor_script)
     floor, sim, env = [], [], []
     for _ in range(repeats):
         floor.append(floor_ctrl_steps_per_s(script, drones, pyb_hz, ctrl_hz, steps * (pyb_hz // ctrl_hz)))
-        sim.append(simulator_ctrl_steps_per_s(drones, physics, pyb_hz, ctrl_hz, steps))
-        env.append(env_steps_per_s(drones, physics, pyb_hz, ctrl_hz, steps))
+        sim_rate, env_rate = simulator_and_env_steps_per_s(drones, physics, pyb_hz, ctrl_hz, steps)
+        sim.append(sim_rate)
+        env.append(env_rate)
         if progress:
             progress()
     return {"drones": drones, "physics": physics, "pyb_hz": pyb_hz, "ctrl_hz": ctrl_hz,

@@ -71,6 +71,30 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_view(args) -> int:
+    from pb_pursuit import view
+
+    what = f"{args.runner} runner vs {args.n_chasers} {args.chasers} chasers"
+    with Progress(console=console, transient=True) as progress:
+        task = progress.add_task(f"{what}: " + (f"recording {args.video}" if args.video else "flying"),
+                                 total=args.max_steps)
+        try:
+            result = view.play(runner=args.runner, chasers=args.chasers, n_chasers=args.n_chasers,
+                               scenario=args.scenario, seed=args.seed, physics=args.physics,
+                               max_steps=args.max_steps, video=args.video, every=args.every, width=args.width,
+                               height=args.height, progress=lambda: progress.advance(task))
+        except (RuntimeError, ValueError, FileNotFoundError) as exc:
+            console.print(f"[red]{escape(str(exc))}[/red]")
+            return 2
+    row = {"outcome": result["outcome"], "steps": result["steps"], "simulated [s]": result["seconds"],
+           "runner-target [m]": result["runner_target_distance"]}
+    if args.video:
+        row.update({"frames": result["frames"], "video": result["video"]})
+    console.print(_table(f"{what}, scenario={args.scenario}, seed={args.seed}", [row]))
+    _write_json(args.json, result)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pb-pursuit", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -89,6 +113,22 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--floor", metavar="PATH", help="pybullet_floor.py (default: ../shared/bench/)")
     bench.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     bench.set_defaults(func=cmd_bench)
+
+    view = sub.add_parser("view", help="one episode between two policies: in the GUI, or recorded headless to MP4")
+    view.add_argument("--runner", default="apf", help="runner policy spec for pb_pursuit.policies.load (apf)")
+    view.add_argument("--chasers", default="pid", help="chaser policy spec for pb_pursuit.policies.load (pid)")
+    view.add_argument("--n-chasers", type=int, default=2)
+    view.add_argument("--scenario", default="random", choices=["random", "paper-test"])
+    view.add_argument("--seed", type=int, default=0)
+    view.add_argument("--physics", default="full", choices=["pyb", "drag", "downwash", "ground", "full"])
+    view.add_argument("--max-steps", type=int, default=1000, help="episode length limit (control steps)")
+    view.add_argument("--video", metavar="OUT.mp4", help="record to this MP4 headless instead of opening the GUI")
+    view.add_argument("--every", type=int, default=1, help="record every k-th step (the video plays at real speed)")
+    view.add_argument("--width", type=int, default=320, help="video width [px]")
+    view.add_argument("--height", type=int, default=240, help="video height [px]")
+    view.add_argument("--json", metavar="PATH", help="also write the outcome as JSON")
+    view.set_defaults(func=cmd_view)
+
     return parser
 
 

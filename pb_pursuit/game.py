@@ -1,6 +1,7 @@
 """The multi-pursuit-evasion game's rules: spawns, observations, rewards and outcomes, as numpy over positions.
 
-Nothing here talks to PyBullet: the environments hand in positions, yaws and the simulator's contacts.
+Nothing here talks to PyBullet: the environments hand in positions, yaws and the simulator's contacts. Every
+step's work is a fixed handful of numpy calls over all drones (`ObservationLayout`, `Referee`).
 Decisions the paper leaves open, taken here and tested in tests/test_game.py:
 - The runner reaching the target is a contact of its box collider with the target box. Reaching pays C1.
 - A runner-chaser contact is a capture; if the runner touches the target and a chaser in the same step, the
@@ -17,8 +18,10 @@ Decisions the paper leaves open, taken here and tested in tests/test_game.py:
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Callable
 
+import numba
 import numpy as np
 
 from pb_pursuit.arena import ArenaConfig
@@ -163,37 +166,68 @@ def scenario_spawner(scenario) -> Callable[[np.random.Generator, GameConfig], Sp
 
 
 # ------------------------------------------------------------------------------------------ observations
-def yaw_rotations(yaws: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) world-to-yaw-frame rotations."""
-    c, s = np.cos(yaws), np.sin(yaws)
-    rot = np.zeros((len(yaws), 3, 3))
-    rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = c, s, -s, c, 1.0
-    return rot
-
-
-def observation_frames(config: GameConfig, target, pos, vel, yaws) -> np.ndarray:
-    """One observation frame per drone (runner first), each padded to the longest width.
+class ObservationLayout:
+    """Every drone's observation frame from the positions, for one GameConfig, in one compiled call.
 
     runner: [p_g - p_r, p_c1 - p_r, ..., p_cN - p_r]; chaser i: [p_cj - p_ci for j != i in order, p_r - p_ci];
     then the drone's own velocity if ``velocities``; all in the world frame, or in each drone's yaw frame.
+    Frames are padded with zeros to the longest (the runner's) width; `frame_width(role)` is each role's.
+    Vector k of drone i is ``point[head[i, k]] - point[tail[i, k]]`` in the table of points [positions (n),
+    target, zero, velocities (n)]; the tables are fixed by the config, so a step costs one call whatever the
+    number of drones.
     """
-    n = config.n_drones
-    rel = pos[None, :, :] - pos[:, None, :]  # rel[i, j] = p_j - p_i
-    vectors = np.empty((n, max(n, 2), 3))
-    vectors[0, 0] = target - pos[0]
-    vectors[0, 1:n] = rel[0, 1:]
-    if n > 1:
-        others = ~np.eye(n, dtype=bool)[1:, 1:]
-        chaser_rel = rel[1:, 1:][others].reshape(n - 1, n - 2, 3)
-        vectors[1:, :n - 2] = chaser_rel
-        vectors[1:, n - 2] = rel[1:, 0]
-    if config.velocities:
-        vectors = np.concatenate([vectors, np.zeros((n, 1, 3))], axis=1)
-        vectors[0, n] = vel[0]
-        vectors[1:, n - 1] = vel[1:]
-    if config.frame == "yaw":
-        vectors = np.einsum("nab,nkb->nka", yaw_rotations(yaws), vectors)
-    return vectors.reshape(n, -1)
+
+    def __init__(self, config: GameConfig):
+        n = config.n_drones
+        self.config = config
+        self.width = 3 * (n + (1 if config.velocities else 0))
+        target, zero, velocity = n, n + 1, n + 2
+        self._head = np.full((n, self.width // 3), zero, dtype=np.int64)
+        self._tail = np.full_like(self._head, zero)
+        heads = [[target] + list(range(1, n))] + [[j for j in range(1, n) if j != i] + [0] for i in range(1, n)]
+        for i, rows in enumerate(heads):
+            self._head[i, :len(rows)] = rows
+            self._tail[i, :len(rows)] = i
+            if config.velocities:
+                self._head[i, len(rows)] = velocity + i
+        self.rotates = config.frame == "yaw"
+        self._no_yaws = np.zeros(n)
+
+    def frames(self, target, pos, vel, yaws=None, out=None) -> np.ndarray:
+        """(n, width) frames, runner first, from target (3,), positions and velocities (n, 3) [world frame] and
+        yaws (n,) [rad] (needed with ``frame="yaw"`` only), written to ``out`` (n, width) if given, else to a
+        fresh float64 array, which is returned."""
+        if yaws is None:
+            if self.rotates:
+                raise ValueError("yaws (n,) [rad] are needed for observations in the yaw frame, got None")
+            yaws = self._no_yaws
+        if out is None:
+            out = np.empty((self.config.n_drones, self.width))
+        _write_frames(self._head, self._tail, pos, vel, target, yaws, self.rotates, out)
+        return out
+
+
+@numba.njit(cache=True)
+def _write_frames(head, tail, pos, vel, target, yaws, rotate, out):
+    n = pos.shape[0]
+    points = np.zeros((2 * n + 2, 3))
+    points[:n] = pos
+    points[n] = target
+    points[n + 2:] = vel
+    for i in range(n):
+        c, s = (math.cos(yaws[i]), math.sin(yaws[i])) if rotate else (1.0, 0.0)
+        for k in range(head.shape[1]):
+            x = points[head[i, k], 0] - points[tail[i, k], 0]
+            y = points[head[i, k], 1] - points[tail[i, k], 1]
+            out[i, 3 * k] = c * x + s * y
+            out[i, 3 * k + 1] = c * y - s * x
+            out[i, 3 * k + 2] = points[head[i, k], 2] - points[tail[i, k], 2]
+
+
+def observation_frames(config: GameConfig, target, pos, vel, yaws) -> np.ndarray:
+    """One observation frame per drone (runner first), each padded to the longest width: `ObservationLayout`
+    for a single call (code that observes every step keeps a layout)."""
+    return ObservationLayout(config).frames(target, pos, vel, yaws)
 
 
 # ------------------------------------------------------------------------------------------ rules
@@ -201,56 +235,90 @@ def observation_frames(config: GameConfig, target, pos, vel, yaws) -> np.ndarray
 class StepResult:
     rewards: np.ndarray  # (n,) runner first
     outcome: str | None  # one of OUTCOMES when the episode ends
-    crashed: np.ndarray  # (n,) bool, chasers that crashed this step
+    crashed: tuple  # drone indices of the chasers that crashed this step (and left the game)
 
 
-def judge(config: GameConfig, contacts, pos, target, active, too_close_before, start_distance, step) -> StepResult:
-    """Rewards and outcome of one step, from the simulator's contacts and the new positions.
+class Referee:
+    """The rules applied to one episode step by step: `start` it at reset, then `judge` every step.
 
-    ``active`` (n,) marks drones still in the game (chasers crash out); ``too_close_before`` (n,) which chasers
-    were within d_eps of a teammate after the previous step (updated in place); ``step`` counts from 1.
+    It keeps what the rules remember between steps: which chasers are still in the game (``active``), which
+    were within d_eps of a teammate after the previous step, and the runner's start distance to the target.
     """
-    n = config.n_drones
-    rewards = np.full(n, config.step_penalty)
-    rewards[~active] = 0.0
-    crashed = np.zeros(n, dtype=bool)
-    runner_hits = {b for a, b in contacts if a == 0}
-    for a, b in contacts:
-        if a == 0 or not active[a]:
-            continue
-        if b in OBSTACLES or b == "target" or (isinstance(b, int) and b != 0):
-            crashed[a] = True
-        if isinstance(b, int) and b != 0 and active[b]:
-            crashed[b] = True
-    rewards[crashed] -= config.c2
 
-    if n > 2:
-        gaps = np.linalg.norm(pos[1:, None] - pos[None, 1:], axis=-1) + np.eye(n - 1) * 1e9
-        live = active[1:] & ~crashed[1:]
-        gaps[~live, :] = np.inf
-        gaps[:, ~live] = np.inf
-        close = gaps.min(axis=1) < config.d_eps
-        entering = close & ~too_close_before[1:]
-        rewards[1:][entering] -= config.c2
-        too_close_before[1:] = close
+    def __init__(self, config: GameConfig):
+        self.config = config
+        n = config.n_drones
+        self.active = np.ones(n, dtype=bool)
+        self._rewards = np.empty(n)  # what a step pays before any event: the step penalty to those still in
+        self._apart = np.ones(n, dtype=bool)  # chasers not within d_eps of a teammate after the last step
+        self.target = np.zeros(3)
+        self.start_distance = 1.0
 
-    captured = any(isinstance(b, int) and active[b] for b in runner_hits)
-    outcome = None
-    if captured:
-        outcome = "captured"
-    elif "target" in runner_hits:
-        outcome = "reached"
-    elif runner_hits & set(OBSTACLES):
-        outcome = "runner_crash"
-    elif step >= config.max_steps:
-        outcome = "timeout"
-    if outcome == "reached":
-        rewards[0] += config.c1
-    elif outcome in ("captured", "runner_crash"):
-        rewards[0] -= config.c2
-        chaser_team = active.copy()
-        chaser_team[0] = False
-        rewards[chaser_team & ~crashed] += config.c1
-    elif outcome == "timeout":
-        rewards[0] += config.c1 * (1.0 - np.linalg.norm(target - pos[0]) / start_distance)
-    return StepResult(rewards, outcome, crashed)
+    def start(self, runner, target) -> None:
+        """A new episode: everyone in, the runner at ``runner`` (3,) and the target at ``target`` (3,) [m]."""
+        self.active[:] = True
+        self._rewards[:] = self.config.step_penalty
+        self._apart[:] = True
+        self.target = np.array(target, dtype=float)
+        self.start_distance = float(np.linalg.norm(self.target - np.asarray(runner, dtype=float)))
+
+    def judge(self, contacts, pos, step: int) -> StepResult:
+        """Rewards and outcome of step ``step`` (counted from 1), from the simulator's contacts (the list of
+        `Simulator.contacts`) and the new positions (n, 3); chasers that crashed leave the game."""
+        cfg, active = self.config, self.active
+        rewards = self._rewards.copy()
+        runner_hits, crashed = set(), ()
+        if contacts:
+            hit = set()
+            for a, b in contacts:
+                if a == 0:
+                    runner_hits.add(b)
+                elif active[a]:
+                    # contacts hold drone pairs (a, b) with a < b, so b is a surface, the target or a teammate:
+                    # every one of them is fatal to a chaser
+                    hit.add(a)
+                    if isinstance(b, int) and active[b]:
+                        hit.add(b)
+            crashed = tuple(sorted(hit))
+        captured = any(isinstance(b, int) and active[b] for b in runner_hits)
+        if crashed:
+            out = list(crashed)
+            rewards[out] -= cfg.c2
+            active[out] = False
+            self._rewards[out] = 0.0
+        if cfg.n_chasers > 1:
+            _charge_too_close(pos, active, self._apart, cfg.d_eps, cfg.c2, rewards)
+
+        outcome = None
+        if captured:
+            outcome = "captured"
+        elif "target" in runner_hits:
+            outcome = "reached"
+        elif not runner_hits.isdisjoint(OBSTACLES):
+            outcome = "runner_crash"
+        elif step >= cfg.max_steps:
+            outcome = "timeout"
+        if outcome == "reached":
+            rewards[0] += cfg.c1
+        elif outcome in ("captured", "runner_crash"):
+            rewards[0] -= cfg.c2
+            rewards[1:][active[1:]] += cfg.c1
+        elif outcome == "timeout":
+            rewards[0] += cfg.c1 * (1.0 - np.linalg.norm(self.target - pos[0]) / self.start_distance)
+        return StepResult(rewards, outcome, crashed)
+
+
+@numba.njit(cache=True)
+def _charge_too_close(pos, active, apart, d_eps, c2, rewards):
+    """Charge c2 to every chaser in the game now within d_eps of a teammate in the game that was apart from all
+    of them after the previous step (``apart``, updated)."""
+    n = pos.shape[0]
+    for i in range(1, n):
+        close = False
+        for j in range(1, n):
+            if j != i and active[i] and active[j]:
+                dx, dy, dz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
+                close = close or math.sqrt(dx * dx + dy * dy + dz * dz) < d_eps
+        if close and apart[i]:
+            rewards[i] -= c2
+        apart[i] = not close

@@ -5,7 +5,8 @@ Observation, action, reward, start and end are the runner's in `pb_pursuit.pursu
 carries the same keys as ``infos["runner"]`` there ("pos", "target", and "outcome" at the end). The episode
 terminates on "reached", "captured" or "runner_crash" and is truncated on "timeout". Arguments:
 ``chaser_policy`` (a name for `pb_pursuit.policies.load` or an object with ``act`` and ``frame``), ``n_chasers``
-(2; RunnerNav: 0), ``scenario``, and every game setting.
+(2; RunnerNav: 0), ``scenario``, ``render_mode`` (None, "rgb_array": `render` returns the frame, "human": the
+PyBullet GUI at real time), ``camera`` (a `pb_pursuit.camera.Camera` for "rgb_array"), and every game setting.
 """
 from __future__ import annotations
 
@@ -15,23 +16,27 @@ import gymnasium as gym
 import numpy as np
 
 from pb_pursuit import game, policies
-from pb_pursuit.pursuit_evasion_v0 import PursuitEvasionEnv
+from pb_pursuit.pursuit_evasion_v0 import RENDER_MODES, PursuitEvasionEnv
 
 
 class RunnerEnv(gym.Env):
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": PursuitEvasionEnv.metadata["render_fps"]}
 
     def __init__(self, chaser_policy="pid", n_chasers: int = 2, scenario="random", render_mode=None,
                  **game_config):
         self.game = PursuitEvasionEnv(n_chasers=n_chasers, scenario=scenario, render_mode=render_mode,
                                       **game_config)
+        self.metadata = dict(type(self).metadata, render_fps=self.game.metadata["render_fps"])
         cfg = self.game.config
         if isinstance(chaser_policy, str):
             chaser_policy = policies.load(chaser_policy, role="chaser", n_chasers=cfg.n_chasers,
                                           act_dim=cfg.action_dim)
         self.chaser_policy = chaser_policy
-        self._chaser_config = dataclasses.replace(cfg, frame=getattr(chaser_policy, "frame", cfg.frame),
-                                                  velocities=False, history=1)
+        chaser_config = dataclasses.replace(cfg, frame=getattr(chaser_policy, "frame", cfg.frame),
+                                            velocities=False, history=1)
+        self._chaser_layout = game.ObservationLayout(chaser_config)
+        self._chaser_width = chaser_config.frame_width("chaser")
+        self._rows = {agent: k for k, agent in enumerate(self.game.possible_agents)}
         self.observation_space = self.game.observation_space("runner")
         self.action_space = self.game.action_space("runner")
         self.render_mode = render_mode
@@ -52,14 +57,15 @@ class RunnerEnv(gym.Env):
         chasers = [a for a in self.game.agents if a != "runner"]
         if chasers:
             state = self.game.state  # read once per step, by the game
-            frames = game.observation_frames(self._chaser_config, self.game.target, state.pos, state.vel,
-                                             state.rpy[:, 2])
-            width = self._chaser_config.frame_width("chaser")
-            index = [self.game.possible_agents.index(a) for a in chasers]
-            chosen = self.chaser_policy.act(frames[index, :width])
+            frames = self._chaser_layout.frames(self.game.target, state.pos, state.vel, state.rpy[:, 2])
+            chosen = self.chaser_policy.act(frames[[self._rows[a] for a in chasers], :self._chaser_width])
             actions.update(zip(chasers, chosen))
         obs, rewards, terms, truncs, infos = self.game.step(actions)
         return obs["runner"], rewards["runner"], terms["runner"], truncs["runner"], infos["runner"]
+
+    def render(self):
+        """The game's `render`: the frame for "rgb_array", None for "human" (the GUI shows the flight)."""
+        return self.game.render()
 
     def close(self):
         self.game.close()

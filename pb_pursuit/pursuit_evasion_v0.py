@@ -39,14 +39,23 @@ a crashed chaser is terminated alone. ``infos[agent]["outcome"]`` holds the outc
 ## Infos
 ``infos[agent]["pos"]``: the drone's true world position; ``infos["runner"]["target"]``: the target centre.
 
+## Rendering
+``render_mode="rgb_array"``: `render()` returns an (H, W, 3) uint8 frame from ``camera`` (a
+`pb_pursuit.camera.Camera`, default the 3/4 view of the room at 320 x 240), drawn headless by PyBullet's
+TinyRenderer. ``render_mode="human"`` flies in PyBullet's GUI window (a display is needed) and `step` keeps
+the episode at real time (``metadata["render_fps"]`` = ctrl_hz).
+
 ## Arguments
-n_chasers=2, scenario="random", render_mode=None, seed via reset(seed=...), and every GameConfig field:
+n_chasers=2, scenario="random", render_mode=None, camera=None, seed via reset(seed=...), and every GameConfig field:
 vmax, runner_vmax, omega_max, action_dim, max_steps, w1, c1, c2, d_eps, frame, velocities, history,
 spawn_clearance, spawn_separation, physics ("full"), pyb_hz (240), ctrl_hz (48), arena.
 """
 from __future__ import annotations
 
 import dataclasses
+import os
+import sys
+import time
 
 import gymnasium
 import numpy as np
@@ -54,8 +63,11 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
 from pb_pursuit import game
+from pb_pursuit.camera import Camera
 from pb_pursuit.params import TelloParams
 from pb_pursuit.simulator import Simulator
+
+RENDER_MODES = ("human", "rgb_array")
 
 
 def env(**kwargs):
@@ -68,32 +80,46 @@ def parallel_env(n_chasers: int = 2, scenario="random", render_mode=None, **game
 
 
 class PursuitEvasionEnv(ParallelEnv):
-    """See the module docstring for the MDP."""
+    """See the module docstring for the MDP.
 
-    metadata = {"name": "pursuit_evasion_v0", "render_modes": [], "is_parallelizable": True}
+    A step costs the Simulator's step plus a fixed handful of numpy calls whatever the number of agents: the
+    actions are stacked into one command array, every observation frame comes from one `game.ObservationLayout`
+    call and the agents' observations from one gather out of the history, rewards and outcome from
+    `game.Referee.judge`.
+    """
 
-    def __init__(self, n_chasers: int = 2, scenario="random", render_mode=None, **game_config):
+    metadata = {"name": "pursuit_evasion_v0", "render_modes": list(RENDER_MODES), "render_fps": 48,
+                "is_parallelizable": True}
+
+    def __init__(self, n_chasers: int = 2, scenario="random", render_mode=None, camera: Camera | None = None,
+                 **game_config):
         unknown = sorted(set(game_config) - {f.name for f in dataclasses.fields(game.GameConfig)})
         if unknown:
             raise ValueError(f"unknown game setting(s) {unknown}; known: "
                              f"{[f.name for f in dataclasses.fields(game.GameConfig)]}")
-        if render_mode is not None:
-            raise ValueError(f"render_mode must be None (rendering comes with a later release), got {render_mode!r}")
-        self.config = game.GameConfig(n_chasers=n_chasers, **game_config)
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {list(RENDER_MODES)}, got {render_mode!r}")
+        if camera is not None and not isinstance(camera, Camera):
+            raise TypeError(f"camera must be a pb_pursuit.camera.Camera or None, got {type(camera).__name__}")
+        self.config = cfg = game.GameConfig(n_chasers=n_chasers, **game_config)
         self.spawner = game.scenario_spawner(scenario)
+        if render_mode == "human":
+            _require_display()
         self.render_mode = render_mode
-        cfg = self.config
+        self.camera = camera if camera is not None else Camera.overlooking(cfg.arena)
+        self.metadata = dict(type(self).metadata, render_fps=cfg.ctrl_hz)
         self.possible_agents = ["runner"] + [f"chaser_{i}" for i in range(cfg.n_chasers)]
         self.agents = []
         base = TelloParams.from_urdf()
         params = [base.replace(vmax=float(v), yaw_rate_max=cfg.omega_max) for v in cfg.speed_limits]
         self.sim = Simulator(cfg.n_drones, physics=cfg.physics, pyb_hz=cfg.pyb_hz, ctrl_hz=cfg.ctrl_hz,
-                             params=params, arena=cfg.arena)
-        extent = np.asarray(cfg.arena.size)
+                             params=params, arena=cfg.arena, gui=render_mode == "human")
+        self._layout = game.ObservationLayout(cfg)
+        self._row = {agent: k for k, agent in enumerate(self.possible_agents)}
+        widths = [cfg.frame_width("runner")] + [cfg.frame_width("chaser")] * cfg.n_chasers
         self._observation_spaces, self._action_spaces = {}, {}
-        for agent in self.possible_agents:
-            role = "runner" if agent == "runner" else "chaser"
-            width = cfg.frame_width(role)
+        extent = np.asarray(cfg.arena.size)
+        for agent, width in zip(self.possible_agents, widths):
             bound = np.tile(np.concatenate([np.tile(extent, (width - (3 if cfg.velocities else 0)) // 3),
                                             np.full(3, 2.0 * float(cfg.speed_limits.max())) if cfg.velocities
                                             else np.zeros(0)]), cfg.history)
@@ -102,10 +128,21 @@ class PursuitEvasionEnv(ParallelEnv):
             bound = bound.astype(np.float32)
             self._observation_spaces[agent] = gymnasium.spaces.Box(-bound, bound, dtype=np.float32)
             self._action_spaces[agent] = gymnasium.spaces.Box(-1.0, 1.0, (cfg.action_dim,), dtype=np.float32)
+        # Agent k's observation is history[k, :, :width_k] flattened: one gather of all of them, then slices.
+        history_shape = (cfg.n_drones, cfg.history, self._layout.width)
+        flat = np.arange(np.prod(history_shape)).reshape(history_shape)
+        self._gather = np.concatenate([flat[k, :, :w].ravel() for k, w in enumerate(widths)])
+        ends = np.cumsum([cfg.history * w for w in widths])
+        self._obs_slice = {agent: slice(end - cfg.history * w, end)
+                           for agent, w, end in zip(self.possible_agents, widths, ends)}
+        self._history = np.zeros(history_shape, dtype=np.float32)
         self._scale = np.column_stack([np.repeat(cfg.speed_limits[:, None], 3, axis=1),
-                                       np.full(cfg.n_drones, cfg.omega_max)])
+                                       np.full(cfg.n_drones, cfg.omega_max)])[:, :cfg.action_dim]
+        self._cmd = np.zeros((cfg.n_drones, 4))
+        self._cmd_actions = self._cmd[:, :cfg.action_dim]  # the yaw-rate column stays 0 with action_dim=3
+        self._referee = game.Referee(cfg)
         self._np_random = np.random.default_rng()
-        self._history = None
+        self._wall_start = None
         self.state = None  # the simulator's state after the last reset or step
 
     def observation_space(self, agent):
@@ -122,76 +159,124 @@ class PursuitEvasionEnv(ParallelEnv):
         positions = np.vstack([spawn.runner, spawn.chasers]) if self.config.n_chasers else spawn.runner[None]
         self.sim.reset(positions, yaws=spawn.yaws, target=spawn.target)
         self.target = np.asarray(spawn.target, dtype=float)
+        self._referee.start(positions[0], self.target)
         self.agents = list(self.possible_agents)
-        self._active = np.ones(self.config.n_drones, dtype=bool)
-        self._too_close = np.zeros(self.config.n_drones, dtype=bool)
         self._steps = 0
-        self._start_distance = float(np.linalg.norm(self.target - positions[0]))
-        self._cmd = np.zeros((self.config.n_drones, 4))
+        self._wall_start = None
         self.state = state = self.sim.state
-        frame = self._frames(state)
-        self._history = np.repeat(frame[:, None, :], self.config.history, axis=1)
-        return self._observations(), self._infos(state)
+        self._history[:] = self._frames(state)[:, None, :]
+        return self._observations(self.agents), self._infos(state, self.agents)
 
     def step(self, actions):
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ValueError(f"step needs an action for every live agent; missing {missing}")
-        cmd = self._cmd
-        cmd[:] = 0.0
-        for k, agent in enumerate(self.possible_agents):
-            if agent in self.agents:
-                action = np.asarray(actions[agent], dtype=float)
-                if action.shape != (self.config.action_dim,):
-                    raise ValueError(f"action of {agent} must have shape ({self.config.action_dim},), "
-                                     f"got {action.shape}")
-                cmd[k, :self.config.action_dim] = np.clip(action, -1.0, 1.0)
-        cmd *= self._scale
-        self.sim.step(cmd)
+        live = self.agents
+        self._command(actions, live)
+        try:
+            self.sim.step(self._cmd)
+        except ValueError:
+            if np.isnan(self._cmd).any():
+                bad = [a for a in live if np.isnan(self._cmd[self._row[a]]).any()]
+                raise ValueError(f"actions must be numbers in [-1, 1]; NaN in the action of {bad}") from None
+            raise
         self._steps += 1
         self.state = state = self.sim.state
-        result = game.judge(self.config, self.sim.contacts, state.pos, self.target, self._active,
-                            self._too_close, self._start_distance, self._steps)
-        live = list(self.agents)
-        rewards = {a: float(result.rewards[self.possible_agents.index(a)]) for a in live}
+        result = self._referee.judge(self.sim.contacts, state.pos, self._steps)
+        all_rewards = result.rewards.tolist()
+        rewards = {a: all_rewards[self._row[a]] for a in live}
         ended = result.outcome is not None
-        terminations = {a: ended and result.outcome != "timeout" for a in live}
-        truncations = {a: result.outcome == "timeout" for a in live}
-        for k in np.flatnonzero(result.crashed):
-            terminations[self.possible_agents[k]] = True
-            self._active[k] = False
-        self.sim.cut_motors(~self._active)
-        frame = self._frames(state)
-        self._history = np.concatenate([self._history[:, 1:], frame[:, None, :]], axis=1)
+        terminations = dict.fromkeys(live, ended and result.outcome != "timeout")
+        truncations = dict.fromkeys(live, result.outcome == "timeout")
+        if result.crashed:
+            for k in result.crashed:
+                terminations[self.possible_agents[k]] = True
+            self.sim.cut_motors(~self._referee.active)
+        if self.config.history > 1:
+            self._history[:, :-1] = self._history[:, 1:]
+        self._frames(state, out=self._history[:, -1])
         observations = self._observations(live)
         infos = self._infos(state, live)
         if ended:
             for a in live:
                 infos[a]["outcome"] = result.outcome
-        self.agents = [] if ended else [a for a in live if not terminations[a]]
+            self.agents = []
+        elif result.crashed:
+            self.agents = [a for a in live if not terminations[a]]
+        if self.render_mode == "human":
+            self.render()
         return observations, rewards, terminations, truncations, infos
+
+    def render(self):
+        """"rgb_array": the frame (H, W, 3) uint8 through ``camera``; "human": waits until the wall clock has
+        caught up with the simulated time, so that the GUI shows the episode at real speed (returns None)."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self.render_mode == "rgb_array":
+            return self.sim.render(self.camera)
+        now = time.perf_counter()
+        if self._wall_start is None:  # first frame since reset
+            self._wall_start = now - self._steps / self.config.ctrl_hz
+        lag = self._wall_start + self._steps / self.config.ctrl_hz - now
+        if lag > 0:
+            time.sleep(lag)
+        return None
 
     def close(self):
         self.sim.close()
 
     # ------------------------------------------------------------------ helpers
-    def _frames(self, state):
-        frames = game.observation_frames(self.config, self.target, state.pos, state.vel, state.rpy[:, 2])
-        return frames.astype(np.float32)
+    def _command(self, actions, live):
+        """Write the live agents' actions, clipped to [-1, 1] and scaled to m/s and rad/s, into ``_cmd``
+        (the others' rows zero)."""
+        missing = [a for a in live if a not in actions]
+        if missing:
+            raise ValueError(f"step needs an action for every live agent; missing {missing}")
+        if not live:  # a finished episode stepped on: the drones get no command
+            self._cmd.fill(0.0)
+            return
+        try:
+            stacked = np.array([actions[a] for a in live], dtype=float)
+        except (TypeError, ValueError):
+            stacked = None
+        if stacked is None or stacked.shape != (len(live), self.config.action_dim):
+            for a in live:  # some action is malformed: name it
+                self._checked_action(a, actions[a])
+        np.minimum(np.maximum(stacked, -1.0, out=stacked), 1.0, out=stacked)  # np.clip, minus its overhead
+        if len(live) == self.config.n_drones:
+            np.multiply(stacked, self._scale, out=self._cmd_actions)
+        else:
+            rows = [self._row[a] for a in live]
+            self._cmd.fill(0.0)
+            self._cmd_actions[rows] = stacked * self._scale[rows]
 
-    def _observations(self, agents=None):
-        out = {}
-        for agent in agents if agents is not None else self.agents:
-            k = self.possible_agents.index(agent)
-            width = self.config.frame_width("runner" if k == 0 else "chaser")
-            out[agent] = self._history[k, :, :width].reshape(-1).copy()
-        return out
+    def _checked_action(self, agent, action) -> None:
+        try:
+            action = np.asarray(action, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"action of {agent} must be {self.config.action_dim} numbers in [-1, 1], "
+                             f"got {action!r}") from None
+        if action.shape != (self.config.action_dim,):
+            raise ValueError(f"action of {agent} must have shape ({self.config.action_dim},), got {action.shape}")
 
-    def _infos(self, state, agents=None):
-        infos = {}
-        for agent in agents if agents is not None else self.agents:
-            k = self.possible_agents.index(agent)
-            infos[agent] = {"pos": state.pos[k].copy()}
+    def _frames(self, state, out=None):
+        yaws = state.rpy[:, 2] if self._layout.rotates else None
+        return self._layout.frames(self.target, state.pos, state.vel, yaws, out=out)
+
+    def _observations(self, agents):
+        flat = self._history.reshape(-1)[self._gather]  # a fresh array: later steps do not change it
+        return {agent: flat[self._obs_slice[agent]] for agent in agents}
+
+    def _infos(self, state, agents):
+        pos = state.pos.copy()  # a user's change to an info must not reach self.state
+        infos = {agent: {"pos": pos[self._row[agent]]} for agent in agents}
         if "runner" in infos:
             infos["runner"]["target"] = self.target.copy()
         return infos
+
+
+def _require_display() -> None:
+    """Raise RuntimeError unless a GUI can open: on Linux PyBullet's GUI without an X display ends the whole
+    process (exit status 1) instead of raising, so ask before connecting."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise RuntimeError("render_mode='human' opens PyBullet's GUI, which needs a display, and DISPLAY is not "
+                           "set; render headless with render_mode='rgb_array' (or record a video: pb-pursuit "
+                           "view --video out.mp4), or run under xvfb-run")

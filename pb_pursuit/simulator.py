@@ -295,6 +295,26 @@ class Simulator:
         """The PyBullet physics client id (for rendering)."""
         return self._client
 
+    def render(self, camera=None) -> np.ndarray:
+        """An (height, width, 3) uint8 RGB image of the scene through ``camera`` (a `pb_pursuit.camera.Camera`;
+        default `Camera.overlooking(self.arena)`, 320 x 240): PyBullet's TinyRenderer in DIRECT mode (headless,
+        no display or GPU needed), the OpenGL renderer when the GUI is open. The runner is drawn white, the
+        chasers blue, the target box red with its AprilTag."""
+        from pb_pursuit.camera import Camera  # the one camera type; imported here to keep rendering in one place
+
+        camera = Camera.overlooking(self.arena) if camera is None else camera
+        if not isinstance(camera, Camera):
+            raise TypeError(f"camera must be a pb_pursuit.camera.Camera or None, got {type(camera).__name__}")
+        c = self._client
+        view = p.computeViewMatrix(camera.eye, camera.target, camera.up, physicsClientId=c)
+        projection = p.computeProjectionMatrixFOV(np.degrees(camera.fov), camera.width / camera.height,
+                                                  camera.near, camera.far, physicsClientId=c)
+        gui = p.getConnectionInfo(c)["connectionMethod"] == p.GUI
+        _, _, rgba, _, _ = p.getCameraImage(camera.width, camera.height, view, projection,
+                                            renderer=p.ER_BULLET_HARDWARE_OPENGL if gui else p.ER_TINY_RENDERER,
+                                            flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=c)
+        return np.asarray(rgba, dtype=np.uint8).reshape(camera.height, camera.width, 4)[:, :, :3].copy()
+
     def close(self):
         if self._client is not None and p.isConnected(self._client):
             p.disconnect(self._client)

@@ -3,10 +3,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from gymnasium.utils.passive_env_checker import env_render_passive_checker
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import pb_pursuit  # noqa: F401  (registers the Gymnasium ids)
 from pb_pursuit import game, policies, pursuit_evasion_v0
+from pb_pursuit.camera import Camera
 from pb_pursuit.game import Spawn
 
 
@@ -142,9 +144,13 @@ def test_parallel_api_and_seed_tests():
 
 
 def test_gymnasium_check_env():
+    small = Camera.overlooking(width=64, height=48)
     for env_id, kwargs in (("pb_pursuit/RunnerNav-v0", {}), ("pb_pursuit/Runner-v0", {"chaser_policy": "pid"})):
-        env = gym.make(env_id, max_steps=50, **kwargs)
-        check_env(env.unwrapped)
+        env = gym.make(env_id, max_steps=50, render_mode="rgb_array", camera=small, **kwargs)
+        # The full render check would also make the "human" variant from the spec, which needs a display:
+        # check this env's own mode instead.
+        check_env(env.unwrapped, skip_render_check=True)
+        assert env_render_passive_checker(env.unwrapped).shape == (48, 64, 3)
         env.close()
 
 

@@ -1,0 +1,123 @@
+"""`pb-pursuit view`: one episode of the game between two policies, watched in PyBullet's GUI or recorded to MP4.
+
+Each side is flown by a `pb_pursuit.policies.load` policy that sees its observations in its own ``frame``
+(the scripted baselines want their yaw frame), as `pb_pursuit.gym_envs.RunnerEnv` does for its chasers. A
+video is drawn headless by PyBullet's TinyRenderer and written with OpenCV (mp4v) at ctrl_hz / every frames
+per second, so that it plays at real speed.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+
+from pb_pursuit import game, policies
+from pb_pursuit.camera import Camera
+from pb_pursuit.pursuit_evasion_v0 import PursuitEvasionEnv
+
+log = logging.getLogger(__name__)
+
+
+def play(runner: str = "apf", chasers: str = "pid", n_chasers: int = 2, scenario: str = "random", seed: int = 0,
+         physics: str = "full", max_steps: int = 1000, video: str | None = None, every: int = 1,
+         width: int = 320, height: int = 240, progress=None) -> dict:
+    """Fly one episode; with ``video`` record the start and every ``every``-th step to that .mp4 path at
+    ``width`` x ``height`` from the default camera, else show it in the GUI. ``progress`` is called after each
+    step. Returns the outcome, the steps flown, the simulated seconds, the runner's final distance to the
+    target [m] and, with a video, its path and frame count."""
+    if not isinstance(every, (int, np.integer)) or every < 1:
+        raise ValueError(f"every must be an integer >= 1 (record every k-th step), got {every!r}")
+    if video is not None and Path(video).suffix.lower() != ".mp4":
+        raise ValueError(f"video must be a path ending in .mp4, got {video!r}")
+    camera = Camera.overlooking(width=width, height=height)
+    env = PursuitEvasionEnv(n_chasers=n_chasers, scenario=scenario, physics=physics, max_steps=max_steps,
+                            render_mode="human" if video is None else "rgb_array", camera=camera)
+    try:
+        cfg = env.config
+        pilots = _Pilots(env, policies.load(runner, role="runner", n_chasers=cfg.n_chasers, act_dim=cfg.action_dim,
+                                            vmax=float(cfg.speed_limits[0]), seed=[seed, 1]),
+                         policies.load(chasers, role="chaser", n_chasers=cfg.n_chasers, act_dim=cfg.action_dim,
+                                       vmax=cfg.vmax, seed=[seed, 2]))
+        _, infos = env.reset(seed=seed)
+        recorder = _Mp4(video, cfg.ctrl_hz / every, (width, height)) if video is not None else None
+        with recorder or contextlib.nullcontext():
+            if recorder:
+                recorder.write(env.render())
+            steps, last = 0, infos
+            while env.agents:
+                _, _, _, _, last = env.step(pilots.actions())
+                steps += 1
+                if recorder and steps % every == 0:
+                    recorder.write(env.render())
+                if progress:
+                    progress()
+    finally:
+        env.close()
+    info = last["runner"]
+    result = {"outcome": info["outcome"], "steps": steps, "seconds": steps / cfg.ctrl_hz,
+              "runner_target_distance": float(np.linalg.norm(info["target"] - info["pos"]))}
+    if recorder:
+        result.update(video=str(recorder.path), frames=recorder.frames)
+    return result
+
+
+class _Pilots:
+    """The runner's and the chasers' policies, each fed the observation frame it asks for (``policy.frame``)."""
+
+    def __init__(self, env: PursuitEvasionEnv, runner, chasers):
+        self.env, self.runner, self.chasers = env, runner, chasers
+        cfg = env.config
+        self._layouts = {frame: game.ObservationLayout(dataclasses.replace(cfg, frame=frame, velocities=False,
+                                                                           history=1))
+                         for frame in {runner.frame, chasers.frame}}
+        self._widths = cfg.frame_width("runner"), cfg.frame_width("chaser")
+        self._rows = {agent: k for k, agent in enumerate(env.possible_agents)}
+
+    def actions(self) -> dict:
+        env, state = self.env, self.env.state
+        seen = {frame: layout.frames(env.target, state.pos, state.vel, state.rpy[:, 2])
+                for frame, layout in self._layouts.items()}
+        actions = {"runner": self.runner.act(seen[self.runner.frame][:1, :self._widths[0]])[0]}
+        live = [a for a in env.agents if a != "runner"]
+        if live:
+            rows = [self._rows[a] for a in live]
+            actions.update(zip(live, self.chasers.act(seen[self.chasers.frame][rows, :self._widths[1]])))
+        return actions
+
+
+class _Mp4:
+    """An MP4 (OpenCV, mp4v) written frame by frame to ``name.part.mp4`` and renamed to ``path`` when the
+    block ends without an error (deleted otherwise)."""
+
+    def __init__(self, path, fps: float, size: tuple):
+        try:
+            import cv2
+        except ImportError:
+            raise RuntimeError("recording a video needs OpenCV: pip install opencv-python-headless") from None
+        self._cv2 = cv2
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._partial = self.path.with_name(self.path.stem + ".part" + self.path.suffix)
+        self._writer = cv2.VideoWriter(str(self._partial), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
+        if not self._writer.isOpened():
+            raise RuntimeError(f"OpenCV could not open {self._partial} for writing (mp4v)")
+        self.frames = 0
+
+    def write(self, rgb: np.ndarray) -> None:
+        self._writer.write(self._cv2.cvtColor(rgb, self._cv2.COLOR_RGB2BGR))
+        self.frames += 1
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, *exc):
+        self._writer.release()
+        if exc_type is None:
+            os.replace(self._partial, self.path)
+            log.info("wrote %d frames to %s", self.frames, self.path)
+        else:
+            self._partial.unlink(missing_ok=True)
