@@ -95,6 +95,39 @@ def cmd_view(args) -> int:
     return 0
 
 
+def cmd_calibrate(args) -> int:
+    from pb_pursuit import flight_log, sysid
+    from pb_pursuit.params import TelloParams
+
+    out = Path(args.out)
+    try:
+        flight = flight_log.read_log(args.log)
+        base = TelloParams.from_urdf(args.urdf)
+        with Progress(console=console, transient=True) as progress:
+            task = progress.add_task(f"fitting {Path(args.log).name}, then replaying it in the simulator",
+                                     total=1 + sysid.REPLAY_ITERATIONS)
+            calibration = sysid.calibrate(flight, drone=args.drone, base=base, log_name=Path(args.log).name,
+                                          smoothing_s=args.smoothing, progress=lambda: progress.advance(task))
+    except (ValueError, FileNotFoundError, RuntimeError) as exc:
+        console.print(f"[red]{escape(str(exc))}[/red]")
+        return 2
+    yaml_path = sysid.write_calibration(calibration, out / "tello.yaml")
+    png = sysid.plot_calibration(calibration, out / "tello.png")
+    rows = [{"axis": axis, "unit": sysid.UNITS[axis], "gain": fit["gain"], "tau [s]": fit["tau"],
+             "dead time [s]": fit["dead_time"], "R2": fit["r2"], "RMSE": fit["rmse"],
+             "simulator lag [s]": calibration.simulator_lag[axis], "latency to add [s]": calibration.dead_time[axis]}
+            for axis, fit in calibration.fit.items()]
+    console.print(_table(f"{Path(args.log).name}, drone {calibration.drone}: first-order-plus-dead-time fit", rows))
+    console.print(_table("simulator parameters", [{"parameter": k, "value": v} for k, v in calibration.params.items()]
+                         + [{"parameter": "action_delay [s]", "value": calibration.action_delay}]))
+    console.print(f"calibration: {yaml_path}")
+    console.print(f"plot: {png}")
+    _write_json(args.json, {"params": calibration.params, "action_delay": calibration.action_delay,
+                            "dead_time": calibration.dead_time, "simulator_lag": calibration.simulator_lag,
+                            "fit": calibration.fit, "yaml": str(yaml_path), "plot": str(png)})
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pb-pursuit", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -129,6 +162,18 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--json", metavar="PATH", help="also write the outcome as JSON")
     view.set_defaults(func=cmd_view)
 
+    calibrate = sub.add_parser("calibrate", help="fit the velocity response and latency of a Tello from a flight "
+                                                 "log; YAML for the simulator and a PNG of measured vs fitted")
+    calibrate.add_argument("log", metavar="FLIGHT_LOG", help="CSV flight log (format: pb_pursuit.flight_log)")
+    calibrate.add_argument("--out", default="runs/calibrate", help="folder for tello.yaml and tello.png "
+                                                                   "(default runs/calibrate)")
+    calibrate.add_argument("--drone", help="the drone to fit when the log holds several")
+    calibrate.add_argument("--urdf", metavar="PATH", help="parameters the log does not excite come from this URDF "
+                                                          "(default: the shipped tello.urdf)")
+    calibrate.add_argument("--smoothing", type=float, default=0.15, metavar="SECONDS",
+                           help="window of the velocity estimate from the mocap positions (default 0.15 s)")
+    calibrate.add_argument("--json", metavar="PATH", help="also write the fit and parameters as JSON")
+    calibrate.set_defaults(func=cmd_calibrate)
     return parser
 
 

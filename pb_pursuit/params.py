@@ -19,8 +19,8 @@ GRAVITY = 9.81  # m/s^2, standard gravity as in the paper (g_z = 9.81)
 _PROPERTY_NAMES = (
     "kf", "km", "max_rpm", "prop_radius", "motor_tau", "rotor_drag_xy", "rotor_drag_z", "body_drag_area_xy",
     "body_drag_area_z", "air_density", "downwash_coeff", "downwash_spread", "ground_effect_height",
-    "prop_height", "vmax", "yaw_rate_max", "vel_tau_xy", "vel_tau_z", "vel_ki", "max_tilt", "att_gain",
-    "rate_gain_rp", "rate_gain_yaw",
+    "prop_height", "vmax", "yaw_rate_max", "vel_gain_xy", "vel_gain_z", "vel_gain_yaw", "vel_tau_xy", "vel_tau_z",
+    "vel_tau_yaw", "vel_track_gain", "vel_ki", "max_tilt", "att_gain", "rate_gain_rp", "rate_gain_yaw",
 )
 
 
@@ -51,9 +51,14 @@ class TelloParams:
     prop_height: float  # rotor plane above the centre of mass [m]
     vmax: float  # onboard controller speed limit per axis [m/s]
     yaw_rate_max: float  # [rad/s]
-    vel_tau_xy: float  # velocity-loop time constants [s]
+    vel_gain_xy: float  # velocity response static gains, achieved / commanded (yaw: of the yaw rate)
+    vel_gain_z: float
+    vel_gain_yaw: float
+    vel_tau_xy: float  # velocity response time constants [s]
     vel_tau_z: float
-    vel_ki: float  # velocity-loop integral gain [1/s^2]
+    vel_tau_yaw: float
+    vel_track_gain: float  # gain of the loop that tracks the velocity reference [1/s]
+    vel_ki: float  # integral gain of that loop [1/s^2]
     max_tilt: float  # [rad]
     att_gain: float  # attitude loop [1/s]
     rate_gain_rp: float  # body-rate loops [1/s]
@@ -67,7 +72,8 @@ class TelloParams:
             if not np.isfinite(value):
                 raise ValueError(f"TelloParams.{field.name} must be finite, got {value!r}")
         positive = ("mass", "ixx", "iyy", "izz", "kf", "km", "max_rpm", "prop_radius", "motor_tau", "vmax",
-                    "yaw_rate_max", "vel_tau_xy", "vel_tau_z", "max_tilt", "att_gain", "rate_gain_rp",
+                    "yaw_rate_max", "vel_gain_xy", "vel_gain_z", "vel_gain_yaw", "vel_tau_xy", "vel_tau_z",
+                    "vel_tau_yaw", "vel_track_gain", "max_tilt", "att_gain", "rate_gain_rp",
                     "rate_gain_yaw", "air_density", "ground_effect_height")
         for name in positive:
             if getattr(self, name) <= 0:
@@ -112,6 +118,14 @@ class TelloParams:
             collider_half_extents=tuple(0.5 * float(v) for v in collider.get("size").split()),
             **{name: float(values[name]) for name in _PROPERTY_NAMES},
         )
+
+    @classmethod
+    def from_calibration(cls, path: str | Path, urdf: str | Path | None = None) -> "TelloParams":
+        """The URDF's parameters (default: the shipped ``tello.urdf``) with the fields a `pb-pursuit calibrate`
+        YAML fitted on top; unknown keys in the YAML raise ValueError."""
+        from pb_pursuit.sysid import read_calibration  # sysid imports this module: import it when called
+
+        return cls.from_urdf(urdf).replace(**read_calibration(path).params)
 
     def replace(self, **changes) -> "TelloParams":
         """A copy with some fields changed (validated like the original)."""

@@ -16,7 +16,7 @@ import sys
 import numpy as np
 import pybullet as p
 
-from pb_pursuit import kernel
+from pb_pursuit import controller, kernel
 from pb_pursuit.arena import ArenaConfig
 from pb_pursuit.assets import urdf_path
 from pb_pursuit.params import GRAVITY, TelloParams
@@ -90,7 +90,7 @@ class Simulator:
         self._cmd = np.zeros((n, 4))
         self._rpm_cmd = np.zeros((n, 4))
         self._rpm = np.zeros((n, 4))
-        self._integral = np.zeros((n, 3))
+        self._integral = np.zeros((n, controller.STATE_WIDTH))
         self._armed = np.ones(n, dtype=bool)
         self._ray_fraction = np.ones(n)
         self._wrench = np.zeros((n, 6))

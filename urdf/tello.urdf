@@ -54,9 +54,20 @@
          `pb-pursuit calibrate`. -->
     <param name="vmax" value="1.0" unit="m/s" source="paper Table I: v_max = 1 m/s"/>
     <param name="yaw_rate_max" value="1.75" unit="rad/s" source="assumption: ~100 deg/s full-stick yaw"/>
+    <!-- The response to a stick command, per axis (xy, z, yaw rate) a first-order reference model with a
+         static gain (achieved / commanded) and a time constant (pb_pursuit/controller.py); the command latency
+         is pb_pursuit.latency's. `pb-pursuit calibrate FLIGHT_LOG` fits them; its YAML overrides these values
+         (TelloParams.from_calibration). -->
+    <param name="vel_gain_xy" value="1.0" unit="" source="assumption: the Tello flies the commanded speed, calibrate"/>
+    <param name="vel_gain_z" value="1.0" unit="" source="assumption: the Tello flies the commanded speed, calibrate"/>
+    <param name="vel_gain_yaw" value="1.0" unit="" source="assumption: the Tello turns at the commanded rate, calibrate"/>
     <param name="vel_tau_xy" value="0.3" unit="s" source="assumption: Tello rc response, calibrate"/>
     <param name="vel_tau_z" value="0.3" unit="s" source="assumption: Tello rc response, calibrate"/>
-    <param name="vel_ki" value="1.0" unit="1/s^2" source="integral action so hover holds under model error"/>
+    <param name="vel_tau_yaw" value="0.1" unit="s" source="assumption: Tello rc yaw response, calibrate"/>
+    <!-- The PI loop that tracks the response model, s^2 + vel_track_gain s + vel_ki = (s + 2)^2: critically
+         damped, faster than vel_tau, slower than the attitude loop; its integral removes drag and model error. -->
+    <param name="vel_track_gain" value="4.0" unit="1/s" source="tuned: critically damped with vel_ki"/>
+    <param name="vel_ki" value="4.0" unit="1/s^2" source="tuned: critically damped with vel_track_gain"/>
     <param name="max_tilt" value="0.35" unit="rad" source="assumption: ~20 deg tilt limit in slow mode"/>
     <param name="att_gain" value="10.0" unit="1/s" source="tuned: attitude loop well inside the velocity loop"/>
     <param name="rate_gain_rp" value="30.0" unit="1/s" source="tuned against motor_tau"/>
