@@ -1,7 +1,8 @@
-"""The multi-pursuit-evasion game's rules: spawns, observations, rewards and outcomes, as numpy over positions.
+"""The multi-pursuit-evasion game's rules: spawns, observations, rewards and outcomes, over arrays of positions.
 
-Nothing here talks to PyBullet: the environments hand in positions, yaws and the simulator's contacts. Every
-step's work is a fixed handful of numpy calls over all drones (`ObservationLayout`, `Referee`).
+Nothing here talks to PyBullet: the environments hand in positions, yaws and the simulator's contacts. A step's
+work over all drones is one compiled call for the observation frames (`ObservationLayout`) and one for the
+too-close check (`Referee`), like the physics kernel: a few numpy calls on 3 drones would cost more than both.
 Decisions the paper leaves open, taken here and tested in tests/test_game.py:
 - The runner reaching the target is a contact of its box collider with the target box. Reaching pays C1.
 - A runner-chaser contact is a capture; if the runner touches the target and a chaser in the same step, the

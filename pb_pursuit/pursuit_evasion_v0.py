@@ -56,6 +56,7 @@ import dataclasses
 import os
 import sys
 import time
+from collections.abc import Mapping
 
 import gymnasium
 import numpy as np
@@ -181,7 +182,8 @@ class PursuitEvasionEnv(ParallelEnv):
         self.state = state = self.sim.state
         result = self._referee.judge(self.sim.contacts, state.pos, self._steps)
         all_rewards = result.rewards.tolist()
-        rewards = {a: all_rewards[self._row[a]] for a in live}
+        rewards = (dict(zip(live, all_rewards)) if len(live) == self.config.n_drones
+                   else {a: all_rewards[self._row[a]] for a in live})
         ended = result.outcome is not None
         terminations = dict.fromkeys(live, ended and result.outcome != "timeout")
         truncations = dict.fromkeys(live, result.outcome == "timeout")
@@ -227,14 +229,16 @@ class PursuitEvasionEnv(ParallelEnv):
     def _command(self, actions, live):
         """Write the live agents' actions, clipped to [-1, 1] and scaled to m/s and rad/s, into ``_cmd``
         (the others' rows zero)."""
-        missing = [a for a in live if a not in actions]
-        if missing:
-            raise ValueError(f"step needs an action for every live agent; missing {missing}")
+        if type(actions) is not dict and not isinstance(actions, Mapping):
+            raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
         if not live:  # a finished episode stepped on: the drones get no command
             self._cmd.fill(0.0)
             return
         try:
             stacked = np.array([actions[a] for a in live], dtype=float)
+        except KeyError:
+            raise ValueError(f"step needs an action for every live agent; missing "
+                             f"{[a for a in live if a not in actions]}") from None
         except (TypeError, ValueError):
             stacked = None
         if stacked is None or stacked.shape != (len(live), self.config.action_dim):

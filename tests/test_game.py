@@ -203,3 +203,27 @@ def test_paper_test_geometry_is_inside_the_room():
     assert np.linalg.norm(spawn.target - (game.PAPER_TEST_RUNNER + game.PAPER_TEST_SHIFT)) == pytest.approx(paper_distance)
     assert np.linalg.norm(spawn.runner - (game.PAPER_TEST_RUNNER + game.PAPER_TEST_SHIFT)) <= game.PAPER_TEST_NOISE + 1e-9
     assert cfg.arena.contains(spawn.target, 0.1) and cfg.arena.contains(spawn.runner, 0.1)
+
+
+def test_bad_actions_name_the_agent_and_change_nothing(make_env):
+    env = make_env(n_chasers=2)
+    env.reset(seed=0)
+    good = {a: np.zeros(4, dtype=np.float32) for a in env.agents}
+    for actions, error, match in (
+        ({"runner": np.zeros(4), "chaser_0": np.zeros(4)}, ValueError, r"missing \['chaser_1'\]"),
+        (dict(good, chaser_0=np.zeros(3)), ValueError, r"chaser_0 must have shape \(4,\)"),
+        (dict(good, runner=["fast", 0, 0, 0]), ValueError, "runner must be 4 numbers"),
+        (dict(good, chaser_1=np.array([np.nan, 0, 0, 0])), ValueError, r"NaN in the action of \['chaser_1'\]"),
+        ([np.zeros(4)] * 3, TypeError, "actions must be a dict"),
+    ):
+        with pytest.raises(error, match=match):
+            env.step(actions)
+        assert env.sim.state.t == 0.0 and env.agents == env.possible_agents
+    _, rewards, _, _, _ = env.step(dict(good, runner=np.array([5.0, 0, 0, 0])))  # out of range: clipped
+    assert env.sim.state.t == pytest.approx(1 / 48) and set(rewards) == set(env.possible_agents)
+
+
+def test_yaw_frames_need_the_yaws():
+    layout = game.ObservationLayout(game.GameConfig(n_chasers=1, frame="yaw"))
+    with pytest.raises(ValueError, match="yaws"):
+        layout.frames(np.zeros(3), np.ones((2, 3)), np.zeros((2, 3)))
