@@ -28,7 +28,7 @@ import dataclasses
 import multiprocessing
 
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
 from pb_pursuit import game, policies
 from pb_pursuit.pursuit_evasion_v0 import PursuitEvasionEnv
@@ -301,3 +301,17 @@ class ChaserVecEnv(VecEnv):
                 values = batch.call(command, *payload, local)
                 results.update(zip(wanted, values if values is not None else [None] * len(wanted)))
         return [results[a] for a in arenas]
+
+
+class PerturbedVecEnv(VecEnvWrapper):
+    """A chaser VecEnv whose arenas have been given perturbation settings (see `pb_pursuit.wrappers`)."""
+
+    def __init__(self, venv, settings: dict):
+        super().__init__(venv)
+        venv.env_method("set_perturbations", **settings)
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        return self.venv.step_wait()

@@ -127,6 +127,11 @@ class CommandLink:
             arrival[self.rng.random(len(arrival)) < self.drop_prob] = np.inf
         self._pending.append((arrival, np.array(cmd, dtype=float)))
 
+    def clear(self) -> None:
+        """Forget the commands in flight and in force (a new episode: the drones hover until one arrives)."""
+        self._pending.clear()
+        self._in_force[:] = 0.0
+
     def current(self, t: int) -> np.ndarray:
         for arrival, cmd in self._pending:  # oldest first, so the newest arrival wins
             arrived = arrival <= t

@@ -37,7 +37,16 @@ Terminated for all on "reached", "captured" or "runner_crash"; truncated for all
 a crashed chaser is terminated alone. ``infos[agent]["outcome"]`` holds the outcome at the end.
 
 ## Infos
-``infos[agent]["pos"]``: the drone's true world position; ``infos["runner"]["target"]``: the target centre.
+``infos[agent]["pos"]``: the drone's true world position; ``infos["runner"]["target"]``: the target centre;
+with randomisation, ``infos[agent]["params"]``: the scalars drawn for that drone this episode (read-only).
+Infos are ground truth: never delayed or noised.
+
+## Randomisation and latency
+``randomization=`` (`pb_pursuit.randomization`: a preset "none" / "tello", laws as a dict, or a YAML path)
+draws each drone's physical and controller parameters, sensor noise and gusts per episode; ``latency=``
+(`pb_pursuit.latency`) delays and drops commands (at physics-substep resolution), delays observations and
+repeats each action for ``action_repeat`` control steps (rewards summed; ``max_steps`` counts control steps).
+`set_perturbations` changes either from the next reset; `pb_pursuit.wrappers` does it as a wrapper.
 
 ## Rendering
 ``render_mode="rgb_array"``: `render()` returns an (H, W, 3) uint8 frame from ``camera`` (a
@@ -46,7 +55,8 @@ TinyRenderer. ``render_mode="human"`` flies in PyBullet's GUI window (a display 
 the episode at real time (``metadata["render_fps"]`` = ctrl_hz).
 
 ## Arguments
-n_chasers=2, scenario="random", render_mode=None, camera=None, seed via reset(seed=...), and every GameConfig field:
+n_chasers=2, scenario="random", render_mode=None, camera=None, randomization=None, latency=None, seed via
+reset(seed=...), and every GameConfig field:
 vmax, runner_vmax, omega_max, action_dim, max_steps, w1, c1, c2, d_eps, frame, velocities, history,
 spawn_clearance, spawn_separation, physics ("full"), pyb_hz (240), ctrl_hz (48), arena.
 """
@@ -66,9 +76,11 @@ from pettingzoo.utils import parallel_to_aec
 from pb_pursuit import game
 from pb_pursuit.camera import Camera
 from pb_pursuit.params import TelloParams
+from pb_pursuit.perturbation import Perturbations
 from pb_pursuit.simulator import Simulator
 
 RENDER_MODES = ("human", "rgb_array")
+_KEEP = object()
 
 
 def env(**kwargs):
@@ -93,7 +105,7 @@ class PursuitEvasionEnv(ParallelEnv):
                 "is_parallelizable": True}
 
     def __init__(self, n_chasers: int = 2, scenario="random", render_mode=None, camera: Camera | None = None,
-                 **game_config):
+                 randomization=None, latency=None, **game_config):
         unknown = sorted(set(game_config) - {f.name for f in dataclasses.fields(game.GameConfig)})
         if unknown:
             raise ValueError(f"unknown game setting(s) {unknown}; known: "
@@ -113,6 +125,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self.agents = []
         base = TelloParams.from_urdf()
         params = [base.replace(vmax=float(v), yaw_rate_max=cfg.omega_max) for v in cfg.speed_limits]
+        self.perturbations = Perturbations(randomization, latency, params, cfg.pyb_hz, cfg.ctrl_hz)
         self.sim = Simulator(cfg.n_drones, physics=cfg.physics, pyb_hz=cfg.pyb_hz, ctrl_hz=cfg.ctrl_hz,
                              params=params, arena=cfg.arena, gui=render_mode == "human")
         self._layout = game.ObservationLayout(cfg)
@@ -146,6 +159,14 @@ class PursuitEvasionEnv(ParallelEnv):
         self._wall_start = None
         self.state = None  # the simulator's state after the last reset or step
 
+    def set_perturbations(self, randomization=_KEEP, latency=_KEEP) -> None:
+        """Change the randomisation and/or the latency (specs as for the constructor), from the next reset."""
+        old = self.perturbations
+        new = Perturbations(old.randomization if randomization is _KEEP else randomization,
+                            old.latency if latency is _KEEP else latency, old.nominal, old.pyb_hz, old.ctrl_hz)
+        new.rng = old.rng
+        self.perturbations = new
+
     def observation_space(self, agent):
         return self._observation_spaces[agent]
 
@@ -156,8 +177,10 @@ class PursuitEvasionEnv(ParallelEnv):
     def reset(self, seed=None, options=None):
         if seed is not None:
             self._np_random = np.random.default_rng(seed)
+            self.perturbations.seed(seed)
         spawn = self.spawner(self._np_random, self.config)
         positions = np.vstack([spawn.runner, spawn.chasers]) if self.config.n_chasers else spawn.runner[None]
+        self.perturbations.begin(self.sim)
         self.sim.reset(positions, yaws=spawn.yaws, target=spawn.target)
         self.target = np.asarray(spawn.target, dtype=float)
         self._referee.start(positions[0], self.target)
@@ -165,32 +188,42 @@ class PursuitEvasionEnv(ParallelEnv):
         self._steps = 0
         self._wall_start = None
         self.state = state = self.sim.state
+        self.perturbations.started(self.sim, state)
         self._history[:] = self._frames(state)[:, None, :]
         return self._observations(self.agents), self._infos(state, self.agents)
 
     def step(self, actions):
         live = self.agents
         self._command(actions, live)
-        try:
-            self.sim.step(self._cmd)
-        except ValueError:
-            if np.isnan(self._cmd).any():
-                bad = [a for a in live if np.isnan(self._cmd[self._row[a]]).any()]
-                raise ValueError(f"actions must be numbers in [-1, 1]; NaN in the action of {bad}") from None
-            raise
-        self._steps += 1
-        self.state = state = self.sim.state
-        result = self._referee.judge(self.sim.contacts, state.pos, self._steps)
-        all_rewards = result.rewards.tolist()
+        perturbations, total, crashed = self.perturbations, None, []
+        for _ in range(perturbations.action_repeat):
+            perturbations.before_step(self.sim)
+            try:
+                self.sim.step(self._cmd)
+            except ValueError:
+                if np.isnan(self._cmd).any():  # the simulator refuses it before anything moves
+                    bad = [a for a in live if np.isnan(self._cmd[self._row[a]]).any()]
+                    raise ValueError(f"actions must be numbers in [-1, 1]; NaN in the action of {bad}") from None
+                raise
+            self._steps += 1
+            state = self.sim.state
+            perturbations.after_step(state)
+            result = self._referee.judge(self.sim.contacts, state.pos, self._steps)
+            total = result.rewards if total is None else total + result.rewards
+            if result.crashed:
+                crashed.extend(result.crashed)
+                self.sim.cut_motors(~self._referee.active)
+            if result.outcome is not None:
+                break
+        self.state = state
+        all_rewards = total.tolist()
         rewards = (dict(zip(live, all_rewards)) if len(live) == self.config.n_drones
                    else {a: all_rewards[self._row[a]] for a in live})
         ended = result.outcome is not None
         terminations = dict.fromkeys(live, ended and result.outcome != "timeout")
         truncations = dict.fromkeys(live, result.outcome == "timeout")
-        if result.crashed:
-            for k in result.crashed:
-                terminations[self.possible_agents[k]] = True
-            self.sim.cut_motors(~self._referee.active)
+        for k in crashed:
+            terminations[self.possible_agents[k]] = True
         if self.config.history > 1:
             self._history[:, :-1] = self._history[:, 1:]
         self._frames(state, out=self._history[:, -1])
@@ -200,7 +233,7 @@ class PursuitEvasionEnv(ParallelEnv):
             for a in live:
                 infos[a]["outcome"] = result.outcome
             self.agents = []
-        elif result.crashed:
+        elif crashed:
             self.agents = [a for a in live if not terminations[a]]
         if self.render_mode == "human":
             self.render()
@@ -262,8 +295,11 @@ class PursuitEvasionEnv(ParallelEnv):
             raise ValueError(f"action of {agent} must have shape ({self.config.action_dim},), got {action.shape}")
 
     def _frames(self, state, out=None):
-        yaws = state.rpy[:, 2] if self._layout.rotates else None
-        return self._layout.frames(self.target, state.pos, state.vel, yaws, out=out)
+        if self.perturbations.corrupts_observations:
+            pos, vel, yaws = self.perturbations.observe(state)
+        else:
+            pos, vel, yaws = state.pos, state.vel, state.rpy[:, 2] if self._layout.rotates else None
+        return self._layout.frames(self.target, pos, vel, yaws if self._layout.rotates else None, out=out)
 
     def _observations(self, agents):
         flat = self._history.reshape(-1)[self._gather]  # a fresh array: later steps do not change it
@@ -272,6 +308,9 @@ class PursuitEvasionEnv(ParallelEnv):
     def _infos(self, state, agents):
         pos = state.pos.copy()  # a user's change to an info must not reach self.state
         infos = {agent: {"pos": pos[self._row[agent]]} for agent in agents}
+        if self.perturbations.randomization.laws:
+            for agent, info in infos.items():
+                info["params"] = dict(self.perturbations.reported[self._row[agent]])
         if "runner" in infos:
             infos["runner"]["target"] = self.target.copy()
         return infos

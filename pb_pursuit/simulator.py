@@ -95,6 +95,8 @@ class Simulator:
         self._ray_fraction = np.ones(n)
         self._wrench = np.zeros((n, 6))
         self._ray_length = max(prm.ground_effect_height for prm in self.params)
+        self._disturbance = np.zeros((n, 3))
+        self._link = None
         self._substep_count = 0
         self._contacts: set = set()
 
@@ -187,15 +189,44 @@ class Simulator:
         self._cmd[:] = 0.0
         self._integral[:] = 0.0
         self._armed[:] = True
+        self._disturbance[:] = 0.0
+        if self._link is not None:
+            self._link.clear()
         self._substep_count = 0
         self._contacts = set()
         self._read_states()
         return self.state
 
+    def set_params(self, params) -> None:
+        """Give the drones new parameters: one TelloParams for all or a list with one per drone (a domain
+        randomisation draw, a calibration). Mass and inertia go to PyBullet, everything else to the kernel,
+        from the next step on; call it before `reset` so that the motors start at the new hover rpm."""
+        new = self._per_drone_params(params)
+        rows = np.ascontiguousarray(np.stack([prm.as_row() for prm in new]))
+        for body, prm in zip(self.drone_ids, new):
+            p.changeDynamics(body, -1, mass=prm.mass, localInertiaDiagonal=(prm.ixx, prm.iyy, prm.izz),
+                             physicsClientId=self._client)
+        self.params, self._param_rows = new, rows
+        self._ray_length = max(prm.ground_effect_height for prm in new)
+
+    def set_command_link(self, link) -> None:
+        """Route velocity commands through ``link`` (a `pb_pursuit.latency.CommandLink`: per-drone delays in
+        substeps, drops), or directly again with None. `reset` empties the link."""
+        self._link = link
+
+    def set_disturbance(self, forces) -> None:
+        """External forces (n, 3) [N, world frame] on the drones' centres of mass, held until changed or reset
+        (gusts)."""
+        self._disturbance[:] = _checked(forces, (self.n_drones, 3), "forces")
+
     def step(self, vel_cmd) -> None:
         """Fly one control step with velocity commands (n, 4): body (yaw-frame, FLU) vx, vy, vz [m/s] and yaw
         rate [rad/s], tracked by each drone's onboard controller (clipped at its vmax / yaw_rate_max)."""
-        self._cmd[:] = _checked(vel_cmd, (self.n_drones, 4), "vel_cmd")
+        cmd = _checked(vel_cmd, (self.n_drones, 4), "vel_cmd")
+        if self._link is None:
+            self._cmd[:] = cmd
+        else:
+            self._link.send(cmd, self._substep_count)
         self._advance(self._flags | kernel.CONTROLLER)
 
     def step_rpm(self, rpm) -> None:
@@ -220,12 +251,18 @@ class Simulator:
         apply_force, apply_torque, world = p.applyExternalForce, p.applyExternalTorque, p.WORLD_FRAME
         step, contact_points = p.stepSimulation, p.getContactPoints
         ground = flags & kernel.GROUND
+        link = self._link if flags & kernel.CONTROLLER else None
+        disturbed = self._disturbance.any()
         self._contacts = set()
         for _ in range(self.substeps):
             if ground:
                 self._measure_rotor_height()
+            if link is not None:
+                self._cmd[:] = link.current(self._substep_count)
             kernel.substep(self._param_rows, self._state, self._cmd, self._rpm_cmd, self._rpm, self._integral,
                            self._armed, self._ray_fraction, self._ray_length, flags, self.dt, GRAVITY, self._wrench)
+            if disturbed:
+                self._wrench[:, :3] += self._disturbance
             for body, w, pos in zip(self.drone_ids, self._wrench.tolist(), self._pos_rows):
                 apply_force(body, -1, w[0:3], pos, world, c)
                 apply_torque(body, -1, w[3:6], world, c)

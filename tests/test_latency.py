@@ -71,3 +71,36 @@ def test_presets_and_specs():
 def test_bad_latency_raises(spec, match):
     with pytest.raises(ValueError, match=match):
         Latency.from_spec(spec)
+
+
+def _velocity_trace(make_sim, link, steps=48):
+    sim = make_sim(1, physics="pyb")
+    sim.set_command_link(link)
+    sim.reset([[0.0, 0.0, 1.0]])
+    trace = []
+    for _ in range(steps):
+        sim.step([[0.8, 0.0, 0.0, 0.0]])
+        trace.append(sim.state.vel[0, 0])
+    return np.array(trace)
+
+
+def _crossing(trace, level, ctrl_hz=48):
+    k = int(np.argmax(trace >= level))
+    return (k + (level - trace[k - 1]) / (trace[k] - trace[k - 1])) / ctrl_hz  # interpolated, seconds
+
+
+def test_a_100ms_action_delay_shifts_the_step_response_by_4_8_control_steps(make_sim):
+    prompt = _velocity_trace(make_sim, None)
+    delayed = _velocity_trace(make_sim, CommandLink([24], 0.0, np.random.default_rng(0)))  # 24 substeps = 0.1 s
+    shift = (_crossing(delayed, 0.4) - _crossing(prompt, 0.4)) * 48
+    assert shift == pytest.approx(4.8, abs=0.25)
+
+
+def test_with_every_command_lost_the_drone_hovers(make_sim):
+    sim = make_sim(1)
+    sim.set_command_link(CommandLink([0], 1.0, np.random.default_rng(0)))
+    sim.reset([[0.0, 0.0, 1.0]])
+    for _ in range(96):
+        sim.step([[1.0, -1.0, 0.5, 1.0]])
+    assert np.linalg.norm(sim.state.pos[0] - [0.0, 0.0, 1.0]) < 0.02
+    assert abs(sim.state.rpy[0, 2]) < 0.01
