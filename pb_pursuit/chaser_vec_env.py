@@ -13,7 +13,8 @@ own frame. Arenas are split over ``n_workers`` processes (1: all in this process
 
 Observation, action and reward of an entry are those of ``chaser_i`` in the game. An arena's entries are
 done together when its episode ends (the arena then resets; ``infos[k]["terminal_observation"]`` holds the
-last observation and ``infos[k]["outcome"]`` the outcome, ``"TimeLimit.truncated"`` marks a timeout). A
+last observation and ``infos[k]["outcome"]`` the outcome, ``"TimeLimit.truncated"`` marks a timeout; with
+randomisation ``infos[k]["params"]`` holds the chaser's draws). A
 chaser that crashes earlier leaves the game: it earns its crash reward on that step and, from then until its
 arena ends, its entry sees zero observations, earns 0, has its actions ignored and reports
 ``infos[k]["alive"] = False`` (the "black death" convention of multi-agent vector envs, so the vector keeps
@@ -83,6 +84,8 @@ class ArenaBatch:
                 if agent in rew:
                     rewards[a, i] = rew[agent]
                     self._obs[a, i] = obs[agent]
+                    if "params" in step_infos[agent]:
+                        info["params"] = step_infos[agent]["params"]
                     if terms[agent] and not ended:  # crashed alone: black death from now on
                         self._alive[a, i] = False
                         self._obs[a, i] = 0.0

@@ -46,7 +46,7 @@ def substep(params, state, cmd, rpm_cmd, rpm, integral, armed, ray_fraction, ray
 
     params (n, N_COLUMNS), state (n, 13), cmd (n, 4) velocity commands, rpm_cmd (n, 4) motor commands (written
     by the controller when ``flags & CONTROLLER``, else read as given), rpm (n, 4) actual speeds (updated),
-    integral (n, 3) controller integrators (updated), armed (n,) False for drones whose motors are cut
+    integral (n, controller.STATE_WIDTH) the onboard controller's memory (updated), armed (n,) False for drones whose motors are cut
     (commanded to 0 rpm whatever the input), ray_fraction (n,) where the downward ray of length
     ray_length from each centre of mass hit the surface below (1: nothing in range). Gravity is PyBullet's; the
     wrench holds everything else.

@@ -55,8 +55,9 @@ TinyRenderer. ``render_mode="human"`` flies in PyBullet's GUI window (a display 
 the episode at real time (``metadata["render_fps"]`` = ctrl_hz).
 
 ## Arguments
-n_chasers=2, scenario="random", render_mode=None, camera=None, randomization=None, latency=None, seed via
-reset(seed=...), and every GameConfig field:
+n_chasers=2, scenario="random", render_mode=None, camera=None, params=None (the drones' TelloParams: None for
+the shipped tello.urdf, a TelloParams, or the path of a `pb-pursuit calibrate` YAML; randomisation is centred
+on them), randomization=None, latency=None, seed via reset(seed=...), and every GameConfig field:
 vmax, runner_vmax, omega_max, action_dim, max_steps, w1, c1, c2, d_eps, frame, velocities, history,
 spawn_clearance, spawn_separation, physics ("full"), pyb_hz (240), ctrl_hz (48), arena.
 """
@@ -105,7 +106,7 @@ class PursuitEvasionEnv(ParallelEnv):
                 "is_parallelizable": True}
 
     def __init__(self, n_chasers: int = 2, scenario="random", render_mode=None, camera: Camera | None = None,
-                 randomization=None, latency=None, **game_config):
+                 params=None, randomization=None, latency=None, **game_config):
         unknown = sorted(set(game_config) - {f.name for f in dataclasses.fields(game.GameConfig)})
         if unknown:
             raise ValueError(f"unknown game setting(s) {unknown}; known: "
@@ -123,7 +124,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self.metadata = dict(type(self).metadata, render_fps=cfg.ctrl_hz)
         self.possible_agents = ["runner"] + [f"chaser_{i}" for i in range(cfg.n_chasers)]
         self.agents = []
-        base = TelloParams.from_urdf()
+        base = _base_params(params)
         params = [base.replace(vmax=float(v), yaw_rate_max=cfg.omega_max) for v in cfg.speed_limits]
         self.perturbations = Perturbations(randomization, latency, params, cfg.pyb_hz, cfg.ctrl_hz)
         self.sim = Simulator(cfg.n_drones, physics=cfg.physics, pyb_hz=cfg.pyb_hz, ctrl_hz=cfg.ctrl_hz,
@@ -314,6 +315,16 @@ class PursuitEvasionEnv(ParallelEnv):
         if "runner" in infos:
             infos["runner"]["target"] = self.target.copy()
         return infos
+
+
+def _base_params(params) -> TelloParams:
+    if params is None:
+        return TelloParams.from_urdf()
+    if isinstance(params, TelloParams):
+        return params
+    if isinstance(params, (str, os.PathLike)):
+        return TelloParams.from_calibration(params)
+    raise ValueError(f"params must be None, a TelloParams or the path of a calibration YAML, got {params!r}")
 
 
 def _require_display() -> None:

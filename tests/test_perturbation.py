@@ -2,6 +2,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+import yaml
 
 from pb_pursuit import TelloParams, pursuit_evasion_v0
 from pb_pursuit.chaser_vec_env import ChaserVecEnv
@@ -167,3 +168,37 @@ def test_bad_values_raise_when_the_env_is_made(kwargs, match):
         pursuit_evasion_v0.parallel_env(**kwargs)
     with pytest.raises(ValueError, match=match):
         gym.make("pb_pursuit/Runner-v0", **kwargs)
+
+
+def _calibration_yaml(tmp_path, vel_tau_xy=0.5, action_delay=0.08):
+    path = tmp_path / "tello.yaml"
+    path.write_text(yaml.safe_dump({
+        "params": {"vel_tau_xy": vel_tau_xy, "vel_gain_xy": 0.9}, "action_delay": action_delay,
+        "dead_time": {}, "simulator_lag": {}, "fit": {}, "log": "flight.csv", "drone": "tello-1",
+        "date": "2026-12-13"}))
+    return path
+
+
+def test_a_calibration_is_the_centre_of_the_tello_presets(tmp_path, make_game):
+    path = _calibration_yaml(tmp_path)
+    env = make_game(n_chasers=1, params=path, randomization="tello", latency={"preset": "tello", "calibration": path})
+    taus = []
+    for seed in range(10):
+        _, infos = env.reset(seed=seed)
+        taus += [infos[a]["params"]["vel_tau_xy"] for a in env.agents]
+    assert 0.5 * 0.8 <= min(taus) and max(taus) <= 0.5 * 1.2 and abs(np.mean(taus) / 0.5 - 1) < 0.08
+    assert env.perturbations.latency.action_delay == 0.08
+    assert all(prm.vel_gain_xy != NOMINAL.vel_gain_xy for prm in env.sim.params)
+    with pytest.raises(ValueError, match="params"):
+        pursuit_evasion_v0.parallel_env(params=3.0)
+
+
+def test_the_chaser_vecenv_reports_the_draws():
+    venv = ChaserVecEnv(n_arenas=1, n_chasers=2, randomization={"mass": {"rel": 0.2}}, seed=0)
+    try:
+        venv.reset()
+        _, _, _, infos = venv.step(np.zeros((2, 4), dtype=np.float32))
+        masses = [info["params"]["mass"] for info in infos]
+        assert masses == [prm.mass for prm in venv.get_attr("sim")[0].params[1:]] and masses[0] != masses[1]
+    finally:
+        venv.close()
