@@ -3,7 +3,7 @@ command latency and drops, stale and noisy observations (see `pb_pursuit.randomi
 `pb_pursuit.latency` for the settings).
 
 The env calls, each episode, `begin` (before `Simulator.reset`) and `started` (after it), and each control step
-`before_step` and `after_step`; `observe` gives the positions, velocities and yaws its observations are built
+`before_step` and (where ``keeps_history``) `after_step`; `observe` gives the positions, velocities and yaws its observations are built
 from. The ground truth the env reports in ``info`` is never touched. Draws come from this object's own
 generator, seeded by the env's ``reset(seed=...)``: same seed, same draws.
 """
@@ -34,6 +34,7 @@ class Perturbations:
         latency = self.latency
         self._linked = latency.action_delay > 0 or latency.drop_prob > 0
         self._stale = StaleObservations(latency.obs_delay, ctrl_hz) if latency.obs_delay > 0 else None
+        self.keeps_history = self._stale is not None  # after_step needs the state each control step
         self.corrupts_observations = self._stale is not None  # and, once drawn, noise or bias
 
     @property
@@ -76,7 +77,7 @@ class Perturbations:
             sim.set_disturbance(self._gust)
 
     def after_step(self, state) -> None:
-        if self._stale is not None:
+        if self.keeps_history:
             self._stale.push(state.t, state.pos, state.vel, state.rpy[:, 2])
 
     def observe(self, state):

@@ -158,7 +158,14 @@ class PursuitEvasionEnv(ParallelEnv):
         self._referee = game.Referee(cfg)
         self._np_random = np.random.default_rng()
         self._wall_start = None
-        self.state = None  # the simulator's state after the last reset or step
+        self._state = None  # `state`, built when first asked for after each reset or step
+
+    @property
+    def state(self):
+        """The simulator's state (`pb_pursuit.simulator.SimState`) after the last reset or step."""
+        if self._state is None:
+            self._state = self.sim.state
+        return self._state
 
     def set_perturbations(self, randomization=_KEEP, latency=_KEEP) -> None:
         """Change the randomisation and/or the latency (specs as for the constructor), from the next reset."""
@@ -188,10 +195,11 @@ class PursuitEvasionEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._steps = 0
         self._wall_start = None
-        self.state = state = self.sim.state
-        self.perturbations.started(self.sim, state)
-        self._history[:] = self._frames(state)[:, None, :]
-        return self._observations(self.agents), self._infos(state, self.agents)
+        self._state = None
+        self.perturbations.started(self.sim, self.state)
+        pos = self.sim.positions
+        self._history[:] = self._frames(pos)[:, None, :]
+        return self._observations(self.agents), self._infos(pos, self.agents)
 
     def step(self, actions):
         live = self.agents
@@ -207,16 +215,17 @@ class PursuitEvasionEnv(ParallelEnv):
                     raise ValueError(f"actions must be numbers in [-1, 1]; NaN in the action of {bad}") from None
                 raise
             self._steps += 1
-            state = self.sim.state
-            perturbations.after_step(state)
-            result = self._referee.judge(self.sim.contacts, state.pos, self._steps)
+            self._state = None
+            if perturbations.keeps_history:
+                perturbations.after_step(self.state)
+            pos = self.sim.positions
+            result = self._referee.judge(self.sim.contacts, pos, self._steps)
             total = result.rewards if total is None else total + result.rewards
             if result.crashed:
                 crashed.extend(result.crashed)
                 self.sim.cut_motors(~self._referee.active)
             if result.outcome is not None:
                 break
-        self.state = state
         all_rewards = total.tolist()
         rewards = (dict(zip(live, all_rewards)) if len(live) == self.config.n_drones
                    else {a: all_rewards[self._row[a]] for a in live})
@@ -227,9 +236,9 @@ class PursuitEvasionEnv(ParallelEnv):
             terminations[self.possible_agents[k]] = True
         if self.config.history > 1:
             self._history[:, :-1] = self._history[:, 1:]
-        self._frames(state, out=self._history[:, -1])
+        self._frames(pos, out=self._history[:, -1])
         observations = self._observations(live)
-        infos = self._infos(state, live)
+        infos = self._infos(pos, live)
         if ended:
             for a in live:
                 infos[a]["outcome"] = result.outcome
@@ -295,19 +304,23 @@ class PursuitEvasionEnv(ParallelEnv):
         if action.shape != (self.config.action_dim,):
             raise ValueError(f"action of {agent} must have shape ({self.config.action_dim},), got {action.shape}")
 
-    def _frames(self, state, out=None):
+    def _frames(self, pos, out=None):
+        """The observation frames from the true positions ``pos`` (n, 3), or from the perturbed view of the
+        state when observations are delayed or noisy."""
         if self.perturbations.corrupts_observations:
-            pos, vel, yaws = self.perturbations.observe(state)
+            pos, vel, yaws = self.perturbations.observe(self.state)
+        elif self._layout.rotates:
+            vel, yaws = self.state.vel, self.state.rpy[:, 2]
         else:
-            pos, vel, yaws = state.pos, state.vel, state.rpy[:, 2] if self._layout.rotates else None
+            vel, yaws = self.sim.velocities, None
         return self._layout.frames(self.target, pos, vel, yaws if self._layout.rotates else None, out=out)
 
     def _observations(self, agents):
         flat = self._history.reshape(-1)[self._gather]  # a fresh array: later steps do not change it
         return {agent: flat[self._obs_slice[agent]] for agent in agents}
 
-    def _infos(self, state, agents):
-        pos = state.pos.copy()  # a user's change to an info must not reach self.state
+    def _infos(self, pos, agents):
+        """The infos, holding views of ``pos``, a copy of the simulator's positions made for this step."""
         infos = {agent: {"pos": pos[self._row[agent]]} for agent in agents}
         if self.perturbations.randomization.laws:
             for agent, info in infos.items():

@@ -322,6 +322,17 @@ class Simulator:
                         rpm=self._rpm.copy(), t=self._substep_count / self.pyb_hz)
 
     @property
+    def positions(self) -> np.ndarray:
+        """(n, 3) world positions after the last step [m]: a copy, much cheaper than `state` when that is all
+        that is needed."""
+        return self._state[:, kernel.POS:kernel.POS + 3].copy()
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """(n, 3) world velocities after the last step [m/s], a copy."""
+        return self._state[:, kernel.VEL:kernel.VEL + 3].copy()
+
+    @property
     def contacts(self) -> list:
         """What touched during the last step: (i, j) drone pairs with i < j and (i, label) with label in
         "wall", "floor", "ceiling", "target"; sorted, each pair once."""

@@ -77,15 +77,17 @@ def test_arena_end_resets_and_reports_the_outcome(make_venv):
     assert venv.get_attr("_steps") == [0, 0]
 
 
+def _chaser_0_by_the_wall(rng, config):
+    """chaser_0 30 cm from the +x wall, facing it; the runner and chaser_1 hover far from it."""
+    edge = config.arena.size[0] / 2
+    return game.Spawn(target=np.array([-1.5, -1.5, 0.1]), runner=np.array([-1.0, 1.5, 1.0]),
+                      chasers=np.array([[edge - 0.3, 0.0, 1.5], [-1.5, 0.0, 1.5]]), yaws=np.zeros(3))
+
+
 def test_a_crashed_chaser_sees_black_death_until_its_arena_ends(make_venv):
-    venv = make_venv(n_arenas=1, n_chasers=2, runner_policy="straight", seed=1)
+    venv = make_venv(n_arenas=1, n_chasers=2, runner_policy="straight", scenario=_chaser_0_by_the_wall, seed=1)
     venv.reset()
     env = venv._batches[0].batch.envs[0]
-    # Put chaser_0 next to the wall and fly it into it; chaser_1 hovers.
-    positions = env.state.pos.copy()
-    positions[1] = [env.config.arena.size[0] / 2 - 0.3, 0.0, 1.5]
-    env.sim.reset(positions, yaws=np.zeros(3), target=env.target)
-    env.state = env.sim.state
     action = np.zeros((2, 4), dtype=np.float32)
     action[0, 0] = 1.0
     crashed_at = None
@@ -99,7 +101,7 @@ def test_a_crashed_chaser_sees_black_death_until_its_arena_ends(make_venv):
             np.testing.assert_array_equal(obs[0], 0.0)
             assert rewards[0] == 0.0
             assert infos[1]["alive"] and obs[1].any()
-    assert crashed_at is not None, "chaser_0 never reached the wall"
+    assert crashed_at is not None and crashed_at < 50, "chaser_0 never reached the wall"
 
 
 def test_same_seed_same_episodes_with_any_number_of_workers(make_venv):
