@@ -61,11 +61,13 @@ def cmd_bench(args) -> int:
             return 2
     console.print(_table(f"{result['drones']} drones, physics={result['physics']}, "
                          f"{result['pyb_hz']}/{result['ctrl_hz']} Hz (best of {args.repeats})", [
-        {"what": "PyBullet floor", "control steps/s": result["floor_ctrl_steps_per_s"], "vs floor": 1.0},
+        {"what": "PyBullet floor", "control steps/s": result["floor_ctrl_steps_per_s"], "vs floor": 1.0,
+         "vs Simulator": "", "target": ""},
         {"what": "Simulator", "control steps/s": result["simulator_ctrl_steps_per_s"],
-         "vs floor": result["simulator_vs_floor"]},
+         "vs floor": result["simulator_vs_floor"], "vs Simulator": 1.0, "target": ">= 0.5 of the floor"},
         {"what": f"game env (1 runner, {result['drones'] - 1} chasers)", "control steps/s": result["env_steps_per_s"],
-         "vs floor": round(result["env_steps_per_s"] / result["floor_ctrl_steps_per_s"], 3)},
+         "vs floor": round(result["env_steps_per_s"] / result["floor_ctrl_steps_per_s"], 3),
+         "vs Simulator": result["env_vs_simulator"], "target": ">= 0.8 of the Simulator"},
     ]))
     _write_json(args.json, result)
     return 0

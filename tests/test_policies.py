@@ -11,8 +11,19 @@ import pb_pursuit  # noqa: F401  (registers the envs)
 from pb_pursuit import ams_drl_released, game, policies, policy_files
 from pb_pursuit.ams_drl_released import ReleasedPolicy
 
-RUNNER_ONNX = ams_drl_released.find_released("runner")
-CHASER_ONNX = ams_drl_released.find_released("chaser")
+
+
+def _released(role):
+    try:
+        return ams_drl_released.find_released(role)
+    except FileNotFoundError:
+        return None
+
+
+RUNNER_ONNX, CHASER_ONNX = _released("runner"), _released("chaser")
+needs_released = pytest.mark.skipif(RUNNER_ONNX is None or CHASER_ONNX is None,
+                                    reason="needs the authors' released ONNX files "
+                                           "(../shared/reference/ams-drl-released or $PB_PURSUIT_AMS_DRL_RELEASED)")
 
 
 # ------------------------------------------------------------------------------------------ our own files
@@ -49,6 +60,7 @@ def test_sb3_zip_and_its_onnx_export_give_the_same_actions(trained):
     assert from_onnx.act(obs[0]).shape == (1, 4)
 
 
+@needs_released
 def test_onnx_metadata_round_trip_keeps_foreign_keys():
     model = onnx.load(RUNNER_ONNX)
     entry = model.metadata_props.add()
@@ -64,6 +76,7 @@ def test_onnx_metadata_round_trip_keeps_foreign_keys():
 
 @pytest.mark.parametrize("field, value", [("role", "pilot"), ("n_chasers", -1), ("act_dim", 2), ("frame", "body"),
                                           ("obs_dim", 5)])
+@needs_released
 def test_export_metadata_rejects_a_bad_contract(field, value):
     contract = {"role": "runner", "n_chasers": 2, "act_dim": 4, "frame": "world", "obs_dim": 9, field: value}
     model = onnx.load(RUNNER_ONNX)
@@ -107,6 +120,7 @@ def test_zip_space_mismatch_raises(trained):
         policies.load(trained["zip"], role="runner", n_chasers=0, frame="body")
 
 
+@needs_released
 def test_bad_specs_raise_clearly(tmp_path, trained):
     with pytest.raises(ValueError, match=r"unknown policy 'ams'.*\.onnx or \.zip"):
         policies.load("ams", role="runner")
@@ -142,6 +156,7 @@ def released_mean(path, obs):
     return np.clip(mu, -3.0, 3.0) / 3.0
 
 
+@needs_released
 def test_released_files_are_detected_and_checked():
     runner = policies.load(RUNNER_ONNX, role="runner", seed=0)
     assert isinstance(runner, ReleasedPolicy) and runner.frame == "yaw" and runner.axes == ams_drl_released.DEFAULT_AXES
@@ -168,6 +183,7 @@ def test_axes_names_and_matrices():
             ams_drl_released.axes_matrix(bad)
 
 
+@needs_released
 def test_released_runner_observation_layout():
     p_r, p_g, p_c1, p_c2 = np.array([0.5, -1.0, 1.2]), np.array([2.0, 1.0, 0.3]), np.array([-1.0, 0.0, 2.0]), \
         np.array([1.0, -2.0, 0.8])
@@ -183,6 +199,7 @@ def test_released_runner_observation_layout():
     assert default.released_observations(runner_obs[None])[0] == pytest.approx(swapped, abs=1e-6)
 
 
+@needs_released
 def test_released_chaser_observation_layout():
     p_r, p_c1, p_c2 = np.array([0.0, 0.0, 1.0]), np.array([1.0, 2.0, 1.5]), np.array([-1.0, 2.5, 0.5])
     cfg = game.GameConfig(n_chasers=2, frame="yaw")
@@ -197,6 +214,7 @@ def test_released_chaser_observation_layout():
     assert mirrored[0] == pytest.approx(released[0] * [1, -1, 1, 1, -1, 1, 1], abs=1e-6)
 
 
+@needs_released
 def test_released_action_mapping_on_unit_vectors():
     pi = policies.load(RUNNER_ONNX, role="runner")
     # a[0] -> throttle (up), a[1] -> roll (right = -y), a[2] -> pitch (forward); half stick
@@ -205,6 +223,7 @@ def test_released_action_mapping_on_unit_vectors():
     assert full.game_actions(-np.eye(3)) == pytest.approx(np.array([[0, 0, -1.0], [0, 1.0, 0], [-1.0, 0, 0]]))
 
 
+@needs_released
 def test_released_mean_and_noise_match_the_original_graph():
     rng = np.random.default_rng(0)
     game_obs = rng.uniform(-3, 3, size=(64, 9))
@@ -226,6 +245,7 @@ def test_released_mean_and_noise_match_the_original_graph():
     assert not np.array_equal(ours, policies.load(RUNNER_ONNX, role="runner", seed=8).released_actions(same_obs))
 
 
+@needs_released
 def test_default_convention_flies_the_released_runner_to_its_target():
     wrong, right = "+x+y+z", ams_drl_released.DEFAULT_AXES
     rows = ams_drl_released.sweep("runner", axes=[wrong, right], episodes=4, seed=100)
@@ -235,6 +255,7 @@ def test_default_convention_flies_the_released_runner_to_its_target():
     assert right["final distance [m]"] < 0.5 < wrong["final distance [m]"] - 1.0
 
 
+@needs_released
 def test_default_convention_makes_the_released_chasers_close_in():
     right = ams_drl_released.chaser_trial(ams_drl_released.DEFAULT_AXES, episodes=4, seed=100)
     wrong = ams_drl_released.chaser_trial("+x+y+z", episodes=4, seed=100)
@@ -243,6 +264,7 @@ def test_default_convention_makes_the_released_chasers_close_in():
     assert right["captured"] > wrong["captured"]
 
 
+@needs_released
 def test_sweep_rejects_bad_arguments():
     with pytest.raises(ValueError, match="role"):
         ams_drl_released.sweep("pilot")
