@@ -321,7 +321,9 @@ def main(argv=None) -> int:
 
     from rich.progress import Progress
 
-    from pb_pursuit.cli import _table, _write_json, console
+    from pb_pursuit.atomic_write import write_json
+    from pb_pursuit.cli import console
+    from pb_pursuit.tables import results_table
 
     parser = argparse.ArgumentParser(prog="python -m pb_pursuit.ams_drl_released", description=main.__doc__)
     parser.add_argument("--role", default="runner", choices=sorted(TRIALS))
@@ -334,9 +336,10 @@ def main(argv=None) -> int:
         rows = sweep(args.role, episodes=args.episodes, seed=args.seed, progress=lambda: bar.advance(task))
     table_rows = [{**{k: v for k, v in r.items() if k != "outcomes"},
                    "outcomes": ", ".join(f"{o} {n}" for o, n in Counter(r["outcomes"]).most_common())} for r in rows]
-    console.print(_table(f"Released {args.role}: {args.episodes} episodes per axis convention, seed {args.seed}",
-                         table_rows))
-    _write_json(args.json, {"role": args.role, "episodes": args.episodes, "seed": args.seed, "rows": rows})
+    console.print(results_table(f"Released {args.role}: {args.episodes} episodes per axis convention, "
+                                f"seed {args.seed}", table_rows))
+    if args.json:
+        write_json(args.json, {"role": args.role, "episodes": args.episodes, "seed": args.seed, "rows": rows})
     return 0
 
 

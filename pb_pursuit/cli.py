@@ -2,35 +2,17 @@
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 from pathlib import Path
 
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import Progress
-from rich.table import Table
+
+from pb_pursuit.atomic_write import write_json
+from pb_pursuit.tables import results_table
 
 console = Console()
-
-
-def _table(title: str, rows: list[dict]) -> Table:
-    table = Table(title=title)
-    for key in rows[0]:
-        table.add_column(escape(key), justify="left" if isinstance(rows[0][key], str) else "right")
-    for row in rows:
-        table.add_row(*(f"{v:.3f}" if isinstance(v, float) else str(v) for v in row.values()))
-    return table
-
-
-def _write_json(path: str | None, data: dict) -> None:
-    if path:
-        target = Path(path)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_name(target.name + ".tmp")
-        tmp.write_text(json.dumps(data, indent=2))
-        os.replace(tmp, target)
 
 
 def cmd_demo(args) -> int:
@@ -40,11 +22,12 @@ def cmd_demo(args) -> int:
         task = progress.add_task("flying three Tellos", total=len(demo.MANOEUVRE))
         flight = demo.fly(physics=args.physics, progress=lambda: progress.advance(task))
     rows = demo.summary_rows(flight)
-    console.print(_table(f"Demo: {flight['t'][-1]:.1f} s, physics={args.physics}", rows))
+    console.print(results_table(f"Demo: {flight['t'][-1]:.1f} s, physics={args.physics}", rows))
     png = demo.plot(flight, Path(args.out) / "trajectories.png")
     console.print(escape(f"contacts: {flight['contacts'] or 'none'}"))
     console.print(f"plot: {png}")
-    _write_json(args.json, {"duration_s": float(flight["t"][-1]), "drones": rows})
+    if args.json:
+        write_json(args.json, {"duration_s": float(flight["t"][-1]), "drones": rows})
     return 0
 
 
@@ -59,8 +42,8 @@ def cmd_bench(args) -> int:
         except FileNotFoundError as exc:
             console.print(f"[red]{exc}[/red]")
             return 2
-    console.print(_table(f"{result['drones']} drones, physics={result['physics']}, "
-                         f"{result['pyb_hz']}/{result['ctrl_hz']} Hz (best of {args.repeats})", [
+    console.print(results_table(f"{result['drones']} drones, physics={result['physics']}, "
+                                f"{result['pyb_hz']}/{result['ctrl_hz']} Hz (best of {args.repeats})", [
         {"what": "PyBullet floor", "control steps/s": result["floor_ctrl_steps_per_s"], "vs floor": 1.0,
          "vs Simulator": "", "target": ""},
         {"what": "Simulator", "control steps/s": result["simulator_ctrl_steps_per_s"],
@@ -69,7 +52,8 @@ def cmd_bench(args) -> int:
          "vs floor": round(result["env_steps_per_s"] / result["floor_ctrl_steps_per_s"], 3),
          "vs Simulator": result["env_vs_simulator"], "target": ">= 0.8 of the Simulator"},
     ]))
-    _write_json(args.json, result)
+    if args.json:
+        write_json(args.json, result)
     return 0
 
 
@@ -92,8 +76,9 @@ def cmd_view(args) -> int:
            "runner-target [m]": result["runner_target_distance"]}
     if args.video:
         row.update({"frames": result["frames"], "video": result["video"]})
-    console.print(_table(f"{what}, scenario={args.scenario}, seed={args.seed}", [row]))
-    _write_json(args.json, result)
+    console.print(results_table(f"{what}, scenario={args.scenario}, seed={args.seed}", [row]))
+    if args.json:
+        write_json(args.json, result)
     return 0
 
 
@@ -119,14 +104,17 @@ def cmd_calibrate(args) -> int:
              "dead time [s]": fit["dead_time"], "R2": fit["r2"], "RMSE": fit["rmse"],
              "simulator lag [s]": calibration.simulator_lag[axis], "latency to add [s]": calibration.dead_time[axis]}
             for axis, fit in calibration.fit.items()]
-    console.print(_table(f"{Path(args.log).name}, drone {calibration.drone}: first-order-plus-dead-time fit", rows))
-    console.print(_table("simulator parameters", [{"parameter": k, "value": v} for k, v in calibration.params.items()]
-                         + [{"parameter": "action_delay [s]", "value": calibration.action_delay}]))
+    console.print(results_table(f"{Path(args.log).name}, drone {calibration.drone}: first-order-plus-dead-time fit",
+                                rows))
+    console.print(results_table("simulator parameters", [{"parameter": k, "value": v}
+                                                       for k, v in calibration.params.items()]
+                                + [{"parameter": "action_delay [s]", "value": calibration.action_delay}]))
     console.print(f"calibration: {yaml_path}")
     console.print(f"plot: {png}")
-    _write_json(args.json, {"params": calibration.params, "action_delay": calibration.action_delay,
-                            "dead_time": calibration.dead_time, "simulator_lag": calibration.simulator_lag,
-                            "fit": calibration.fit, "yaml": str(yaml_path), "plot": str(png)})
+    if args.json:
+        write_json(args.json, {"params": calibration.params, "action_delay": calibration.action_delay,
+                                "dead_time": calibration.dead_time, "simulator_lag": calibration.simulator_lag,
+                                "fit": calibration.fit, "yaml": str(yaml_path), "plot": str(png)})
     return 0
 
 

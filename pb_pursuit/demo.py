@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pb_pursuit.atomic_write import atomic_path
 from pb_pursuit.simulator import Simulator
 
 # (duration [s], body-frame command [vx, vy, vz, yaw_rate] per drone); drone 0 is the runner (white)
@@ -71,9 +72,9 @@ def plot(flight: dict, path: Path) -> Path:
     ax_v.legend()
     ax_v.grid(alpha=0.3)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        with atomic_path(path) as temporary:
+            fig.savefig(temporary, dpi=110)
+    finally:
+        plt.close(fig)
     return path

@@ -22,10 +22,11 @@ from __future__ import annotations
 import csv
 import dataclasses
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
+
+from pb_pursuit.atomic_write import atomic_path
 
 log = logging.getLogger(__name__)
 
@@ -141,16 +142,13 @@ def rc_from_velocity(cmd, vmax: float, yaw_rate_max: float) -> np.ndarray:
 def write_log(path: str | Path, flight: FlightLog) -> Path:
     """Write ``flight`` as CSV to ``path`` (a temporary name, then renamed: a reader never sees half a file)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
     numbers = np.column_stack([flight.t, flight.rc, flight.cmd, flight.pos, flight.quat])
-    with open(tmp, "w", newline="") as handle:
+    with atomic_path(path) as temporary, open(temporary, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(COLUMNS)
         for drone, row in zip(flight.drone, numbers):
             writer.writerow([repr(float(row[0])), drone, *(str(int(v)) for v in row[1:5]),
                              *(repr(float(v)) for v in row[5:])])
-    os.replace(tmp, path)
     log.debug("wrote %d rows to %s", len(flight.t), path)
     return path
 

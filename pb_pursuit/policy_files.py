@@ -20,11 +20,12 @@ from __future__ import annotations
 import inspect
 import io
 import logging
-import os
 import warnings
 from pathlib import Path
 
 import numpy as np
+
+from pb_pursuit.atomic_write import atomic_path
 
 log = logging.getLogger(__name__)
 
@@ -95,10 +96,8 @@ def save_onnx(model, path) -> Path:
     import onnx
 
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(target.name + ".tmp")
-    onnx.save_model(model, tmp)
-    os.replace(tmp, target)
+    with atomic_path(target) as temporary:
+        onnx.save_model(model, temporary)
     return target
 
 

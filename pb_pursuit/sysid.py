@@ -27,13 +27,13 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
 import yaml
 
 from pb_pursuit.arena import ArenaConfig
+from pb_pursuit.atomic_write import atomic_path, write_text
 from pb_pursuit.flight_log import FlightLog, make_log
 from pb_pursuit.params import TelloParams
 
@@ -358,7 +358,6 @@ def fly_commands(params: TelloParams, t, cmd, yaw0: float = 0.0) -> FlightLog:
 # ------------------------------------------------------------------------------------------------ files
 def write_calibration(calibration: Calibration, path: str | Path) -> Path:
     """Write the calibration YAML (a temporary name, then renamed)."""
-    path = Path(path)
     data = {
         "log": calibration.log, "drone": calibration.drone, "date": calibration.date,
         "params": calibration.params,
@@ -372,11 +371,7 @@ def write_calibration(calibration: Calibration, path: str | Path) -> Path:
               "# of dead_time per axis, which is the log's dead time less the simulator's own lag (simulator_lag).\n"
               "# fit: the log's first-order-plus-dead-time fit per axis (gain, tau [s], dead_time [s], r2, rmse in\n"
               "# m/s or rad/s, samples).\n")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(header + yaml.safe_dump(_plain(data), sort_keys=False))
-    os.replace(tmp, path)
-    return path
+    return write_text(path, header + yaml.safe_dump(_plain(data), sort_keys=False))
 
 
 def read_calibration(path: str | Path) -> Calibration:
@@ -455,9 +450,9 @@ def plot_calibration(calibration: Calibration, path: str | Path) -> Path:
     fig.suptitle(f"{calibration.log or 'flight log'}, drone {calibration.drone}: measured vs fitted response")
     fig.tight_layout()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with atomic_path(path) as temporary:
+            fig.savefig(temporary, dpi=100)
+    finally:
+        plt.close(fig)
     return path

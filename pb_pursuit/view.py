@@ -10,12 +10,12 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
 
 from pb_pursuit import game, policies
+from pb_pursuit.atomic_write import atomic_path
 from pb_pursuit.camera import Camera
 from pb_pursuit.pursuit_evasion_v0 import PursuitEvasionEnv
 
@@ -90,8 +90,8 @@ class _Pilots:
 
 
 class _Mp4:
-    """An MP4 (OpenCV, mp4v) written frame by frame to ``name.part.mp4`` and renamed to ``path`` when the
-    block ends without an error (deleted otherwise)."""
+    """An MP4 (OpenCV, mp4v) written frame by frame to a temporary ``.mp4`` beside ``path`` (`atomic_path`) and
+    renamed to ``path`` when the block ends without an error (deleted otherwise)."""
 
     def __init__(self, path, fps: float, size: tuple):
         try:
@@ -100,11 +100,12 @@ class _Mp4:
             raise RuntimeError("recording a video needs OpenCV: pip install opencv-python-headless") from None
         self._cv2 = cv2
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._partial = self.path.with_name(self.path.stem + ".part" + self.path.suffix)
-        self._writer = cv2.VideoWriter(str(self._partial), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
-        if not self._writer.isOpened():
-            raise RuntimeError(f"OpenCV could not open {self._partial} for writing (mp4v)")
+        with contextlib.ExitStack() as stack:  # the temporary file is removed if OpenCV cannot open it
+            partial = stack.enter_context(atomic_path(self.path))
+            self._writer = cv2.VideoWriter(str(partial), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
+            if not self._writer.isOpened():
+                raise RuntimeError(f"OpenCV could not open {partial} for writing (mp4v)")
+            self._partial_file = stack.pop_all()
         self.frames = 0
 
     def write(self, rgb: np.ndarray) -> None:
@@ -116,8 +117,6 @@ class _Mp4:
 
     def __exit__(self, exc_type, *exc):
         self._writer.release()
+        self._partial_file.__exit__(exc_type, *exc)  # renames the video onto path, or removes it after an error
         if exc_type is None:
-            os.replace(self._partial, self.path)
             log.info("wrote %d frames to %s", self.frames, self.path)
-        else:
-            self._partial.unlink(missing_ok=True)

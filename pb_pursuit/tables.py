@@ -1,0 +1,23 @@
+"""Results as rich tables: a row per dict, a column per key."""
+from __future__ import annotations
+
+from rich.markup import escape
+from rich.table import Table
+
+
+def results_table(title: str, rows: list[dict]) -> Table:
+    """A rich Table titled ``title`` with a column per key of ``rows[0]`` (text left-aligned, numbers
+    right-aligned) and a line per row; floats are shown to 3 decimals. Title, keys and values are shown as
+    written, never read as rich markup (``[s]`` is a unit, not strike-through)."""
+    if not isinstance(rows, (list, tuple)) or not rows or not all(isinstance(row, dict) for row in rows):
+        raise ValueError(f"rows must be a non-empty list of dicts, got {rows!r}")
+    keys = list(rows[0])
+    for i, row in enumerate(rows):
+        if list(row) != keys:
+            raise ValueError(f"rows[{i}] has the keys {list(row)}, but rows[0] has {keys}: every row needs the same")
+    table = Table(title=escape(title))
+    for key in keys:
+        table.add_column(escape(key), justify="left" if isinstance(rows[0][key], str) else "right")
+    for row in rows:
+        table.add_row(*(escape(f"{v:.3f}" if isinstance(v, float) else str(v)) for v in row.values()))
+    return table
