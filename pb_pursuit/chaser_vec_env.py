@@ -25,13 +25,13 @@ the same seed gives the same episodes bit for bit with any number of workers.
 """
 from __future__ import annotations
 
-import dataclasses
 import multiprocessing
 
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
-from pb_pursuit import game, policies
+from pb_pursuit import policies
+from pb_pursuit.pilots import Pilot
 from pb_pursuit.pursuit_evasion_v0 import PursuitEvasionEnv
 
 
@@ -39,17 +39,18 @@ class ArenaBatch:
     """Several arenas of the game in one process, their chaser entries flattened in arena-major order."""
 
     def __init__(self, n_arenas, runner_policy, n_chasers, scenario, game_config):
-        self.envs = [PursuitEvasionEnv(n_chasers=n_chasers, scenario=scenario, **game_config)
-                     for _ in range(n_arenas)]
-        cfg = self.envs[0].config
+        self.envs = []
+        try:
+            for _ in range(n_arenas):
+                self.envs.append(PursuitEvasionEnv(n_chasers=n_chasers, scenario=scenario, **game_config))
+            self.runner_policy = runner_policy_for(runner_policy, self.envs[0].config)
+            # one pilot per arena: one shared policy, but each arena its own random stream
+            self.runners = [Pilot(self.runner_policy, env, "runner") for env in self.envs]
+        except Exception:
+            self.close()
+            raise
         self.n_chasers = n_chasers
         self.chasers = [f"chaser_{i}" for i in range(n_chasers)]
-        if isinstance(runner_policy, str):
-            runner_policy = policies.load(runner_policy, role="runner", n_chasers=n_chasers,
-                                          act_dim=cfg.action_dim, vmax=float(cfg.speed_limits[0]))
-        self.runner_policy = runner_policy
-        self._runner_config = dataclasses.replace(cfg, frame=getattr(runner_policy, "frame", cfg.frame),
-                                                  velocities=False, history=1)
         space = self.envs[0].observation_space("chaser_0")
         self._obs = np.zeros((len(self.envs), n_chasers) + space.shape, dtype=np.float32)
         self._alive = np.ones((len(self.envs), n_chasers), dtype=bool)
@@ -60,8 +61,8 @@ class ArenaBatch:
         return self._obs.reshape(-1, self._obs.shape[-1]).copy()
 
     def _reset_arena(self, a, seed):
-        if seed is not None and hasattr(self.runner_policy, "rng"):
-            self.runner_policy.rng = np.random.default_rng([seed, 1])
+        if seed is not None:
+            self.runners[a].seed(seed)
         obs, _ = self.envs[a].reset(seed=seed)
         self._alive[a] = True
         for i, agent in enumerate(self.chasers):
@@ -73,7 +74,7 @@ class ArenaBatch:
         dones = np.zeros((len(self.envs), self.n_chasers), dtype=bool)
         infos = [[{} for _ in self.chasers] for _ in self.envs]
         for a, env in enumerate(self.envs):
-            step_actions = {"runner": self._runner_action(env)}
+            step_actions = self.runners[a].actions(["runner"])
             for i, agent in enumerate(self.chasers):
                 if agent in env.agents:
                     step_actions[agent] = actions[a, i]
@@ -94,17 +95,13 @@ class ArenaBatch:
                     outcome = step_infos["runner"]["outcome"]
                     info["terminal_observation"] = self._obs[a, i].copy()
                     info["outcome"] = outcome
-                    info["TimeLimit.truncated"] = outcome == "timeout"
+                    # a chaser that crashed out earlier has no future to bootstrap at a timeout
+                    info["TimeLimit.truncated"] = outcome == "timeout" and bool(self._alive[a, i])
             if ended:
                 dones[a] = True
                 self._reset_arena(a, None)
         flat_infos = [info for arena in infos for info in arena]
         return self._obs.reshape(-1, self._obs.shape[-1]).copy(), rewards.ravel(), dones.ravel(), flat_infos
-
-    def _runner_action(self, env):
-        state = env.state
-        frames = game.observation_frames(self._runner_config, env.target, state.pos, state.vel, state.rpy[:, 2])
-        return self.runner_policy.act(frames[:1, :self._runner_config.frame_width("runner")])[0]
 
     def get_attr(self, name, arenas):
         return [getattr(self.envs[a], name) for a in arenas]
@@ -121,21 +118,35 @@ class ArenaBatch:
             env.close()
 
 
+def runner_policy_for(spec, config):
+    """The runner's policy for arenas of ``config``: ``spec`` loaded with `pb_pursuit.policies.load`, or the
+    object itself."""
+    if not isinstance(spec, str):
+        return spec
+    return policies.load(spec, role="runner", n_chasers=config.n_chasers, act_dim=config.action_dim,
+                         vmax=float(config.speed_limits[0]))
+
+
 def _worker(remote, parent_remote, batch_args):
     parent_remote.close()
     batch = None
     try:
-        batch = ArenaBatch(*batch_args)
+        try:
+            batch = ArenaBatch(*batch_args)
+        except Exception as exc:
+            remote.send(("error", f"{type(exc).__name__}: {exc}"))
+            return
         remote.send(("ready", None))
         while True:
             command, payload = remote.recv()
             if command == "close":
                 break
-            remote.send(("ok", getattr(batch, command)(*payload)))
+            try:
+                remote.send(("ok", getattr(batch, command)(*payload)))
+            except Exception as exc:  # report it to the parent and keep serving
+                remote.send(("error", f"{type(exc).__name__}: {exc}"))
     except EOFError:
         pass
-    except Exception as exc:  # report to the parent instead of dying silently
-        remote.send(("error", f"{type(exc).__name__}: {exc}"))
     finally:
         if batch is not None:
             batch.close()
@@ -150,22 +161,20 @@ class _RemoteBatch:
         self.process = context.Process(target=_worker, args=(worker_remote, self.remote, batch_args), daemon=True)
         self.process.start()
         worker_remote.close()
-        self._pending = None
-        self._receive()
+        try:
+            self.receive()
+        except BaseException:
+            self.close()
+            raise
 
     def send(self, command, *payload):
         self.remote.send((command, payload))
-        self._pending = command
 
-    def _receive(self):
+    def receive(self):
         status, value = self.remote.recv()
         if status == "error":
             raise RuntimeError(f"chaser VecEnv worker failed: {value}")
         return value
-
-    def receive(self):
-        self._pending = None
-        return self._receive()
 
     def call(self, command, *payload):
         self.send(command, *payload)
@@ -211,15 +220,18 @@ class ChaserVecEnv(VecEnv):
 
     def __init__(self, n_arenas: int = 1, n_workers: int = 1, runner_policy="straight", n_chasers: int = 2,
                  scenario="random", seed: int | None = None, start_method: str | None = None, **game_config):
-        if not isinstance(n_arenas, (int, np.integer)) or n_arenas < 1:
+        if not _is_count(n_arenas) or n_arenas < 1:
             raise ValueError(f"n_arenas must be an integer >= 1, got {n_arenas!r}")
-        if not isinstance(n_workers, (int, np.integer)) or not 1 <= n_workers <= n_arenas:
+        if not _is_count(n_workers) or not 1 <= n_workers <= n_arenas:
             raise ValueError(f"n_workers must be an integer in [1, n_arenas={n_arenas}], got {n_workers!r}")
-        if not isinstance(n_chasers, (int, np.integer)) or n_chasers < 1:
+        if not _is_count(n_chasers) or n_chasers < 1:
             raise ValueError(f"n_chasers must be an integer >= 1 for a chaser VecEnv, got {n_chasers!r}")
         probe = PursuitEvasionEnv(n_chasers=n_chasers, scenario=scenario, **game_config)  # validates settings
-        observation_space, action_space = probe.observation_space("chaser_0"), probe.action_space("chaser_0")
-        probe.close()
+        try:
+            runner_policy_for(runner_policy, probe.config)  # ... and the runner's policy, before any worker
+            observation_space, action_space = probe.observation_space("chaser_0"), probe.action_space("chaser_0")
+        finally:
+            probe.close()
         self.n_arenas, self.n_chasers = int(n_arenas), int(n_chasers)
         self._groups = [list(chunk) for chunk in np.array_split(np.arange(n_arenas), n_workers)]
         args = [(len(group), runner_policy, n_chasers, scenario, game_config) for group in self._groups]
@@ -304,6 +316,10 @@ class ChaserVecEnv(VecEnv):
                 values = batch.call(command, *payload, local)
                 results.update(zip(wanted, values if values is not None else [None] * len(wanted)))
         return [results[a] for a in arenas]
+
+
+def _is_count(value) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
 class PerturbedVecEnv(VecEnvWrapper):

@@ -10,12 +10,10 @@ PyBullet GUI at real time), ``camera`` (a `pb_pursuit.camera.Camera` for "rgb_ar
 """
 from __future__ import annotations
 
-import dataclasses
-
 import gymnasium as gym
-import numpy as np
 
-from pb_pursuit import game, policies
+from pb_pursuit import policies
+from pb_pursuit.pilots import Pilot
 from pb_pursuit.pursuit_evasion_v0 import RENDER_MODES, PursuitEvasionEnv
 
 
@@ -28,15 +26,15 @@ class RunnerEnv(gym.Env):
                                       **game_config)
         self.metadata = dict(type(self).metadata, render_fps=self.game.metadata["render_fps"])
         cfg = self.game.config
-        if isinstance(chaser_policy, str):
-            chaser_policy = policies.load(chaser_policy, role="chaser", n_chasers=cfg.n_chasers,
-                                          act_dim=cfg.action_dim)
+        try:
+            if isinstance(chaser_policy, str):
+                chaser_policy = policies.load(chaser_policy, role="chaser", n_chasers=cfg.n_chasers,
+                                              act_dim=cfg.action_dim)
+            self._chasers = Pilot(chaser_policy, self.game, "chaser")
+        except Exception:
+            self.game.close()
+            raise
         self.chaser_policy = chaser_policy
-        chaser_config = dataclasses.replace(cfg, frame=getattr(chaser_policy, "frame", cfg.frame),
-                                            velocities=False, history=1)
-        self._chaser_layout = game.ObservationLayout(chaser_config)
-        self._chaser_width = chaser_config.frame_width("chaser")
-        self._rows = {agent: k for k, agent in enumerate(self.game.possible_agents)}
         self.observation_space = self.game.observation_space("runner")
         self.action_space = self.game.action_space("runner")
         self.render_mode = render_mode
@@ -47,19 +45,14 @@ class RunnerEnv(gym.Env):
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        if seed is not None and hasattr(self.chaser_policy, "rng"):
-            self.chaser_policy.rng = np.random.default_rng(seed + 1)
+        if seed is not None:
+            self._chasers.seed(seed)
         obs, infos = self.game.reset(seed=seed, options=options)
         return obs["runner"], infos["runner"]
 
     def step(self, action):
-        actions = {"runner": action}
-        chasers = [a for a in self.game.agents if a != "runner"]
-        if chasers:
-            state = self.game.state  # read once per step, by the game
-            frames = self._chaser_layout.frames(self.game.target, state.pos, state.vel, state.rpy[:, 2])
-            chosen = self.chaser_policy.act(frames[[self._rows[a] for a in chasers], :self._chaser_width])
-            actions.update(zip(chasers, chosen))
+        actions = self._chasers.actions([a for a in self.game.agents if a != "runner"])
+        actions["runner"] = action
         obs, rewards, terms, truncs, infos = self.game.step(actions)
         return obs["runner"], rewards["runner"], terms["runner"], truncs["runner"], infos["runner"]
 

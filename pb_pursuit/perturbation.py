@@ -2,8 +2,8 @@
 command latency and drops, stale and noisy observations (see `pb_pursuit.randomization` and
 `pb_pursuit.latency` for the settings).
 
-The env calls, each episode, `begin` (before `Simulator.reset`) and `started` (after it), and each control step
-`before_step` and (where ``keeps_history``) `after_step`; `observe` gives the positions, velocities and yaws its observations are built
+The env calls, each episode, `begin` (before `Simulator.reset`) and `started` (after it), and after each control
+step `advance_gusts` (where ``gusty``) and `after_step` (where ``keeps_history``); `observe` gives the positions, velocities and yaws its observations are built
 from. The ground truth the env reports in ``info`` is never touched. Draws come from this object's own
 generator, seeded by the env's ``reset(seed=...)``: same seed, same draws.
 """
@@ -29,7 +29,7 @@ class Perturbations:
         self.rng = np.random.default_rng()
         self.reported = [{} for _ in range(n)]  # per drone: the scalars drawn this episode (info["params"])
         self._noise, self._bias, self._gust_std = np.zeros(n), np.zeros((n, 3)), np.zeros(n)
-        self._gust, self._gusty = np.zeros((n, 3)), False
+        self._gust, self.gusty = np.zeros((n, 3)), False
         self._gust_decay = math.exp(-1.0 / (ctrl_hz * GUST_TAU))
         latency = self.latency
         self._linked = latency.action_delay > 0 or latency.drop_prob > 0
@@ -59,24 +59,28 @@ class Perturbations:
             sim.set_command_link(CommandLink(delays, self.latency.drop_prob, self.rng))
         else:
             sim.set_command_link(None)
-        self._gusty = bool(self._gust_std.any())
-        self._gust = self.rng.normal(size=self._gust.shape) * self._gust_std[:, None] if self._gusty \
+        self.gusty = bool(self._gust_std.any())
+        self._gust = self.rng.normal(size=self._gust.shape) * self._gust_std[:, None] if self.gusty \
             else np.zeros_like(self._gust)
 
     def started(self, sim, state) -> None:
-        if self._gusty:
+        """The episode's first state: the first gust force goes on, the observation history starts."""
+        if self.gusty:
             sim.set_disturbance(self._gust)
         if self._stale is not None:
             self._stale.reset(state.t, state.pos, state.vel, state.rpy[:, 2])
 
-    def before_step(self, sim) -> None:
-        if self._gusty:  # Ornstein-Uhlenbeck: stationary std gust_std, correlation time GUST_TAU
+    def advance_gusts(self, sim) -> None:
+        """The gust forces for the next control step: Ornstein-Uhlenbeck, stationary std ``gust``, correlation
+        time GUST_TAU (called only after a step went through, so a rejected action draws nothing)."""
+        if self.gusty:
             a = self._gust_decay
             self._gust = a * self._gust + math.sqrt(1 - a * a) * self._gust_std[:, None] \
                 * self.rng.normal(size=self._gust.shape)
             sim.set_disturbance(self._gust)
 
     def after_step(self, state) -> None:
+        """Record the true state of the control step just flown (for stale observations)."""
         if self.keeps_history:
             self._stale.push(state.t, state.pos, state.vel, state.rpy[:, 2])
 

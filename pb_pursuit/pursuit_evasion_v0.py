@@ -52,7 +52,7 @@ repeats each action for ``action_repeat`` control steps (rewards summed; ``max_s
 ``render_mode="rgb_array"``: `render()` returns an (H, W, 3) uint8 frame from ``camera`` (a
 `pb_pursuit.camera.Camera`, default the 3/4 view of the room at 320 x 240), drawn headless by PyBullet's
 TinyRenderer. ``render_mode="human"`` flies in PyBullet's GUI window (a display is needed) and `step` keeps
-the episode at real time (``metadata["render_fps"]`` = ctrl_hz).
+the episode at real time (``metadata["render_fps"]`` = ctrl_hz / action_repeat, one frame per env step).
 
 ## Arguments
 n_chasers=2, scenario="random", render_mode=None, camera=None, params=None (the drones' TelloParams: None for
@@ -121,12 +121,13 @@ class PursuitEvasionEnv(ParallelEnv):
             _require_display()
         self.render_mode = render_mode
         self.camera = camera if camera is not None else Camera.overlooking(cfg.arena)
-        self.metadata = dict(type(self).metadata, render_fps=cfg.ctrl_hz)
         self.possible_agents = ["runner"] + [f"chaser_{i}" for i in range(cfg.n_chasers)]
         self.agents = []
         base = _base_params(params)
         params = [base.replace(vmax=float(v), yaw_rate_max=cfg.omega_max) for v in cfg.speed_limits]
         self.perturbations = Perturbations(randomization, latency, params, cfg.pyb_hz, cfg.ctrl_hz)
+        self._next_perturbations = None  # set_perturbations' settings, taken up at the next reset
+        self.metadata = dict(type(self).metadata, render_fps=cfg.ctrl_hz / self.perturbations.action_repeat)
         self.sim = Simulator(cfg.n_drones, physics=cfg.physics, pyb_hz=cfg.pyb_hz, ctrl_hz=cfg.ctrl_hz,
                              params=params, arena=cfg.arena, gui=render_mode == "human")
         self._layout = game.ObservationLayout(cfg)
@@ -168,12 +169,13 @@ class PursuitEvasionEnv(ParallelEnv):
         return self._state
 
     def set_perturbations(self, randomization=_KEEP, latency=_KEEP) -> None:
-        """Change the randomisation and/or the latency (specs as for the constructor), from the next reset."""
-        old = self.perturbations
+        """Change the randomisation and/or the latency (specs as for the constructor) from the next reset; the
+        episode under way keeps its own. A bad spec raises ValueError and changes nothing."""
+        old = self._next_perturbations or self.perturbations
         new = Perturbations(old.randomization if randomization is _KEEP else randomization,
                             old.latency if latency is _KEEP else latency, old.nominal, old.pyb_hz, old.ctrl_hz)
         new.rng = old.rng
-        self.perturbations = new
+        self._next_perturbations = new
 
     def observation_space(self, agent):
         return self._observation_spaces[agent]
@@ -183,12 +185,16 @@ class PursuitEvasionEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ episode
     def reset(self, seed=None, options=None):
+        if self._next_perturbations is not None:
+            self.perturbations, self._next_perturbations = self._next_perturbations, None
+            self.metadata["render_fps"] = self.config.ctrl_hz / self.perturbations.action_repeat
         if seed is not None:
             self._np_random = np.random.default_rng(seed)
             self.perturbations.seed(seed)
         spawn = self.spawner(self._np_random, self.config)
         positions = np.vstack([spawn.runner, spawn.chasers]) if self.config.n_chasers else spawn.runner[None]
         self.perturbations.begin(self.sim)
+        self._scale[:, :3] = np.array([prm.vmax for prm in self.sim.params])[:, None]  # a full action: full stick
         self.sim.reset(positions, yaws=spawn.yaws, target=spawn.target)
         self.target = np.asarray(spawn.target, dtype=float)
         self._referee.start(positions[0], self.target)
@@ -206,7 +212,6 @@ class PursuitEvasionEnv(ParallelEnv):
         self._command(actions, live)
         perturbations, total, crashed = self.perturbations, None, []
         for _ in range(perturbations.action_repeat):
-            perturbations.before_step(self.sim)
             try:
                 self.sim.step(self._cmd)
             except ValueError:
@@ -216,6 +221,8 @@ class PursuitEvasionEnv(ParallelEnv):
                 raise
             self._steps += 1
             self._state = None
+            if perturbations.gusty:
+                perturbations.advance_gusts(self.sim)
             if perturbations.keeps_history:
                 perturbations.after_step(self.state)
             pos = self.sim.positions

@@ -90,6 +90,7 @@ class Law:
     relative: bool
 
     def draw(self, rng: np.random.Generator, size=None) -> np.ndarray:
+        """``size`` values: factors of the nominal value for relative laws, absolute values otherwise."""
         if self.kind in ("rel", "range"):
             return rng.uniform(self.lo, self.hi, size=size)
         return np.clip(rng.normal(self.a, self.b, size=size), self.lo, self.hi)

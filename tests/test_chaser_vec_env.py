@@ -1,5 +1,6 @@
 """The SB3 chaser team view: entries are chasers, parameter sharing, auto-reset, seeding across workers."""
 import numpy as np
+import pybullet
 import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_checker import check_env
@@ -104,12 +105,26 @@ def test_a_crashed_chaser_sees_black_death_until_its_arena_ends(make_venv):
     assert crashed_at is not None and crashed_at < 50, "chaser_0 never reached the wall"
 
 
+def test_at_a_timeout_only_the_chasers_still_flying_are_bootstrapped(make_venv):
+    venv = make_venv(n_arenas=1, n_chasers=2, runner_policy="straight", scenario=_chaser_0_by_the_wall, seed=1,
+                     max_steps=50)
+    venv.reset()
+    action = np.zeros((2, 4), dtype=np.float32)
+    action[0, 0] = 1.0
+    for _ in range(50):
+        _, _, dones, infos = venv.step(action)
+    assert dones.all() and infos[0]["outcome"] == infos[1]["outcome"] == "timeout"
+    assert not infos[0]["alive"] and infos[0]["TimeLimit.truncated"] is False
+    assert infos[1]["alive"] and infos[1]["TimeLimit.truncated"] is True
+
+
 def test_same_seed_same_episodes_with_any_number_of_workers(make_venv):
     rng = np.random.default_rng(7)
     actions = rng.uniform(-1, 1, size=(25, 4, 4)).astype(np.float32)
     runs = []
     for workers in (1, 2):
-        venv = make_venv(n_arenas=2, n_workers=workers, n_chasers=2, runner_policy="apf", seed=11, max_steps=20)
+        venv = make_venv(n_arenas=2, n_workers=workers, n_chasers=2, runner_policy="random", seed=11, max_steps=20,
+                         randomization="tello", latency="tello")
         trace = [venv.reset()]
         for a in actions:
             obs, rewards, dones, _ = venv.step(a)
@@ -118,6 +133,27 @@ def test_same_seed_same_episodes_with_any_number_of_workers(make_venv):
         venv.close()
     for x, y in zip(*runs):
         np.testing.assert_array_equal(x, y)
+
+
+def test_a_worker_reports_an_error_and_keeps_serving(make_venv):
+    venv = make_venv(n_arenas=2, n_workers=2, n_chasers=1, seed=0)
+    venv.reset()
+    with pytest.raises(RuntimeError, match="no_such_attribute"):
+        venv.get_attr("no_such_attribute", indices=[1])
+    obs, *_ = venv.step(np.zeros((2, 4), dtype=np.float32))
+    assert obs.shape == (2, 3) and venv.get_attr("_steps") == [1, 1]
+
+
+def _connected_clients():
+    return sum(pybullet.isConnected(c) for c in range(256))
+
+
+def test_a_failed_construction_leaves_no_simulator_behind():
+    before = _connected_clients()
+    for kwargs in ({"runner_policy": "pid"}, {"runner_policy": "pid", "n_workers": 2, "n_arenas": 2}):
+        with pytest.raises(ValueError, match="plays"):
+            ChaserVecEnv(**kwargs)
+    assert _connected_clients() == before
 
 
 def test_ppo_learns_on_it_across_processes(make_venv):

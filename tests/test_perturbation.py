@@ -202,3 +202,64 @@ def test_the_chaser_vecenv_reports_the_draws():
         assert masses == [prm.mass for prm in venv.get_attr("sim")[0].params[1:]] and masses[0] != masses[1]
     finally:
         venv.close()
+
+
+def test_new_settings_wait_for_the_next_reset(make_game):
+    env = make_game(n_chasers=0, randomization={"mass": {"range": [0.11, 0.11]}})
+    env.reset(seed=0)
+    latency_injection(env, {"obs_delay": 0.05, "action_repeat": 2})  # mid-episode: this one keeps its settings
+    domain_randomization(env, "none")
+    _, _, _, _, infos = env.step({"runner": np.zeros(4, dtype=np.float32)})
+    assert env.sim.state.t == pytest.approx(1 / 48) and infos["runner"]["params"]["mass"] == pytest.approx(0.11)
+    _, infos = env.reset(seed=0)
+    assert "params" not in infos["runner"] and env.sim.params[0].mass == NOMINAL.mass  # back to nominal
+    env.step({"runner": np.zeros(4, dtype=np.float32)})
+    assert env.sim.state.t == pytest.approx(2 / 48)  # the latency wrapper took effect with the reset too
+    assert env.metadata["render_fps"] == 24
+
+
+def test_a_drawn_vmax_is_the_speed_of_a_full_action(make_game):
+    speeds = []
+    for vmax in (0.5, 1.5):
+        env = make_game(n_chasers=0, randomization={"vmax": {"range": [vmax, vmax]}}, scenario=_runner_at_origin)
+        env.reset(seed=0)
+        for _ in range(96):
+            env.step({"runner": np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32)})
+        speeds.append(np.linalg.norm(env.sim.state.vel[0]))
+    assert speeds[0] == pytest.approx(0.5 * NOMINAL.vel_gain_xy, rel=0.08)
+    assert speeds[1] == pytest.approx(1.5 * NOMINAL.vel_gain_xy, rel=0.08)
+
+
+def _runner_at_origin(rng, config):
+    from pb_pursuit.game import Spawn
+
+    edge = config.arena.size[0] / 2
+    return Spawn(target=np.array([edge - 0.3, 2.0, 0.1]), runner=np.array([-edge + 0.4, 0.0, 1.0]),
+                 chasers=np.array([[edge - 0.3, 0.0, 1.5], [-1.5, -1.5, 1.5]])[:config.n_chasers],
+                 yaws=np.zeros(config.n_drones))
+
+
+def test_a_chaser_crashing_inside_an_action_repeat_leaves_the_game(make_game):
+    env = make_game(n_chasers=2, scenario=_runner_at_origin, latency={"action_repeat": 4})
+    env.reset(seed=0)
+    into_wall = {"runner": np.zeros(4, dtype=np.float32), "chaser_0": np.array([1.0, 0, 0, 0], dtype=np.float32),
+                 "chaser_1": np.zeros(4, dtype=np.float32)}
+    for _ in range(20):
+        _, rewards, terminations, _, _ = env.step({a: into_wall[a] for a in env.agents})
+        if terminations.get("chaser_0"):
+            break
+    assert terminations["chaser_0"] and not terminations["runner"]
+    assert rewards["chaser_0"] <= -env.config.c2 and env.agents == ["runner", "chaser_1"]
+    assert env.state.t == pytest.approx(env._steps / 48)
+
+
+def test_a_rejected_action_draws_nothing(make_game):
+    a, b = (make_game(n_chasers=0, randomization={"gust": {"range": [0.05, 0.05]}}) for _ in range(2))
+    a.reset(seed=9)
+    b.reset(seed=9)
+    with pytest.raises(ValueError, match="NaN"):
+        a.step({"runner": np.array([np.nan, 0, 0, 0], dtype=np.float32)})
+    for env in (a, b):
+        for _ in range(30):
+            env.step({"runner": np.zeros(4, dtype=np.float32)})
+    np.testing.assert_array_equal(a.sim.state.pos, b.sim.state.pos)
