@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
 
 import numpy as np
-import yaml
+
+from pb_pursuit.specs import resolve_spec
 
 # "tello": no published measurement of the Tello's `rc` command latency exists, so this preset is a documented
 # assumption: Wi-Fi UDP to the drone plus the firmware's command pick-up, tens of milliseconds with jitter and
@@ -65,20 +65,7 @@ class Latency:
         a path to a YAML file holding such a dict (optionally under a ``latency:`` key), or a Latency."""
         if isinstance(spec, Latency):
             return spec
-        if spec is None:
-            spec = "none"
-        if isinstance(spec, (str, Path)) and str(spec) in PRESETS:
-            spec = {"preset": str(spec)}
-        elif isinstance(spec, (str, Path)):
-            path = Path(spec)
-            if path.suffix not in (".yaml", ".yml"):
-                raise ValueError(f"latency must be one of the presets {sorted(PRESETS)}, a dict or a YAML path, "
-                                 f"got {spec!r}")
-            loaded = yaml.safe_load(path.read_text()) or {}
-            spec = loaded.get("latency", loaded) if isinstance(loaded, dict) else loaded
-        if not isinstance(spec, dict):
-            raise ValueError(f"latency must be a preset name, a dict or a YAML path, got {spec!r}")
-        spec = dict(spec)
+        spec = resolve_spec(spec, PRESETS, "latency", "latency")
         preset = spec.pop("preset", "none")
         if preset not in PRESETS:
             raise ValueError(f"latency preset must be one of {sorted(PRESETS)}, got {preset!r}")

@@ -28,12 +28,11 @@ negative widths, inverted ranges and draws that could leave a parameter's valid 
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
-import yaml
 
 from pb_pursuit.params import TelloParams
+from pb_pursuit.specs import resolve_spec
 
 GUST_TAU = 1.0  # s, correlation time of the gust force (indoor air currents drift over about a second)
 
@@ -157,19 +156,7 @@ class Randomization:
         against ``nominal`` (default the shipped Tello)."""
         if isinstance(spec, Randomization):
             return spec
-        if spec is None:
-            spec = "none"
-        if isinstance(spec, (str, Path)) and str(spec) in PRESETS:
-            spec = PRESETS[str(spec)]
-        elif isinstance(spec, (str, Path)):
-            path = Path(spec)
-            if path.suffix not in (".yaml", ".yml"):
-                raise ValueError(f"randomization must be one of the presets {sorted(PRESETS)}, a dict or a "
-                                 f"YAML path, got {spec!r}")
-            loaded = yaml.safe_load(path.read_text()) or {}
-            spec = loaded.get("randomization", loaded) if isinstance(loaded, dict) else loaded
-        if not isinstance(spec, dict):
-            raise ValueError(f"randomization must be a preset name, a dict or a YAML path, got {spec!r}")
+        spec = resolve_spec(spec, PRESETS, "randomization", "randomization")
         known = set(_SCALAR_FIELDS) | set(_GROUPS) | set(SENSOR_NAMES)
         unknown = sorted(set(spec) - known)
         if unknown:
