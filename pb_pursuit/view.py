@@ -1,22 +1,22 @@
 """`pb-pursuit view`: one episode of the game between two policies, watched in PyBullet's GUI or recorded to MP4.
 
-Each side is flown by a `pb_pursuit.policies.load` policy that sees its observations in its own ``frame``
-(the scripted baselines want their yaw frame), as `pb_pursuit.gym_envs.RunnerEnv` does for its chasers. A
+Each side is flown by a `pb_pursuit.policies.load` policy through a `pb_pursuit.pilots.Pilot`, which shows it
+its observations in its own ``frame`` (the scripted baselines want their yaw frame). A
 video is drawn headless by PyBullet's TinyRenderer and written with OpenCV (mp4v) at ctrl_hz / every frames
 per second, so that it plays at real speed.
 """
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import logging
 from pathlib import Path
 
 import numpy as np
 
-from pb_pursuit import game, policies
+from pb_pursuit import policies
 from pb_pursuit.atomic_write import atomic_path
 from pb_pursuit.camera import Camera
+from pb_pursuit.pilots import Pilot
 from pb_pursuit.pursuit_evasion_v0 import PursuitEvasionEnv
 
 log = logging.getLogger(__name__)
@@ -38,10 +38,11 @@ def play(runner: str = "apf", chasers: str = "pid", n_chasers: int = 2, scenario
                             render_mode="human" if video is None else "rgb_array", camera=camera)
     try:
         cfg = env.config
-        pilots = _Pilots(env, policies.load(runner, role="runner", n_chasers=cfg.n_chasers, act_dim=cfg.action_dim,
-                                            vmax=float(cfg.speed_limits[0]), seed=[seed, 1]),
-                         policies.load(chasers, role="chaser", n_chasers=cfg.n_chasers, act_dim=cfg.action_dim,
-                                       vmax=cfg.vmax, seed=[seed, 2]))
+        runner_pilot = Pilot(policies.load(runner, role="runner", n_chasers=cfg.n_chasers, act_dim=cfg.action_dim,
+                                           vmax=float(cfg.speed_limits[0])), env, "runner")
+        chaser_pilot = Pilot(policies.load(chasers, role="chaser", n_chasers=cfg.n_chasers, act_dim=cfg.action_dim,
+                                           vmax=cfg.vmax), env, "chaser")
+        runner_pilot.rng, chaser_pilot.rng = np.random.default_rng([seed, 1]), np.random.default_rng([seed, 2])
         _, infos = env.reset(seed=seed)
         recorder = _Mp4(video, cfg.ctrl_hz / every, (width, height)) if video is not None else None
         with recorder or contextlib.nullcontext():
@@ -49,7 +50,9 @@ def play(runner: str = "apf", chasers: str = "pid", n_chasers: int = 2, scenario
                 recorder.write(env.render())
             steps, last = 0, infos
             while env.agents:
-                _, _, _, _, last = env.step(pilots.actions())
+                actions = runner_pilot.actions(["runner"])
+                actions.update(chaser_pilot.actions([a for a in env.agents if a != "runner"]))
+                _, _, _, _, last = env.step(actions)
                 steps += 1
                 if recorder and steps % every == 0:
                     recorder.write(env.render())
@@ -63,30 +66,6 @@ def play(runner: str = "apf", chasers: str = "pid", n_chasers: int = 2, scenario
     if recorder:
         result.update(video=str(recorder.path), frames=recorder.frames)
     return result
-
-
-class _Pilots:
-    """The runner's and the chasers' policies, each fed the observation frame it asks for (``policy.frame``)."""
-
-    def __init__(self, env: PursuitEvasionEnv, runner, chasers):
-        self.env, self.runner, self.chasers = env, runner, chasers
-        cfg = env.config
-        self._layouts = {frame: game.ObservationLayout(dataclasses.replace(cfg, frame=frame, velocities=False,
-                                                                           history=1))
-                         for frame in {runner.frame, chasers.frame}}
-        self._widths = cfg.frame_width("runner"), cfg.frame_width("chaser")
-        self._rows = {agent: k for k, agent in enumerate(env.possible_agents)}
-
-    def actions(self) -> dict:
-        env, state = self.env, self.env.state
-        seen = {frame: layout.frames(env.target, state.pos, state.vel, state.rpy[:, 2])
-                for frame, layout in self._layouts.items()}
-        actions = {"runner": self.runner.act(seen[self.runner.frame][:1, :self._widths[0]])[0]}
-        live = [a for a in env.agents if a != "runner"]
-        if live:
-            rows = [self._rows[a] for a in live]
-            actions.update(zip(live, self.chasers.act(seen[self.chasers.frame][rows, :self._widths[1]])))
-        return actions
 
 
 class _Mp4:
