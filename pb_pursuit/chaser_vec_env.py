@@ -64,6 +64,7 @@ class ArenaBatch:
         if seed is not None:
             self.runners[a].seed(seed)
         obs, _ = self.envs[a].reset(seed=seed)
+        self.runners[a].reset()
         self._alive[a] = True
         for i, agent in enumerate(self.chasers):
             self._obs[a, i] = obs[agent]

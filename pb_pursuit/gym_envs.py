@@ -48,6 +48,7 @@ class RunnerEnv(gym.Env):
         if seed is not None:
             self._chasers.seed(seed)
         obs, infos = self.game.reset(seed=seed, options=options)
+        self._chasers.reset()
         return obs["runner"], infos["runner"]
 
     def step(self, action):

@@ -1,9 +1,10 @@
 """A frozen policy flying some of the game's drones: the opponents of Runner-v0 and of the chaser VecEnv, and
 both sides in `pb-pursuit view`.
 
-A pilot observes the game's true state (not the perturbed observations of the learning side) in the frame its
-policy asks for (``policy.frame``), with no velocities and no history, and draws any randomness from its own
-generator, so that several pilots can share one policy object and still be seeded each on its own.
+A pilot observes the game's true state (not the perturbed observations of the learning side), built the way
+its policy was trained: in the policy's ``frame``, with its ``velocities`` and a ``history`` of that many
+frames (the newest last, the first repeated after `reset`, as the env does). It draws any randomness from its
+own generator, so that several pilots can share one policy object and still be seeded each on its own.
 """
 from __future__ import annotations
 
@@ -15,29 +16,46 @@ from pb_pursuit import game
 
 
 class Pilot:
-    """``policy`` (an object with ``act`` and optionally ``frame`` and ``rng``) flying drones of ``role`` in
-    ``env`` (a `pb_pursuit.pursuit_evasion_v0.PursuitEvasionEnv`)."""
+    """``policy`` (an object with ``act``, and optionally ``frame``, ``velocities``, ``history`` and ``rng``)
+    flying drones of ``role`` in ``env`` (a `pb_pursuit.pursuit_evasion_v0.PursuitEvasionEnv`). Call `reset`
+    after each env reset and `actions` once per env step."""
 
     def __init__(self, policy, env, role: str):
         config = dataclasses.replace(env.config, frame=getattr(policy, "frame", env.config.frame),
-                                     velocities=False, history=1)
+                                     velocities=bool(getattr(policy, "velocities", False)),
+                                     history=int(getattr(policy, "history", 1)))
         self.policy, self.env = policy, env
         self.rng = getattr(policy, "rng", None)
         self._layout = game.ObservationLayout(config)
         self._width = config.frame_width(role)
+        self._history = config.history
+        self._frames = None  # (n, history, layout width), the policy's own observation history
         self._rows = {agent: k for k, agent in enumerate(env.possible_agents)}
 
     def seed(self, seed: int) -> None:
         """Seed this pilot's generator (its own stream: key [seed, 2], apart from the env's)."""
         self.rng = np.random.default_rng([seed, 2])
 
+    def reset(self) -> None:
+        """A new episode: the next observation starts a fresh history."""
+        self._frames = None
+
     def actions(self, agents) -> dict:
         """{agent: action} for ``agents`` from the env's current state."""
         if not agents:
             return {}
         env, state = self.env, self.env.state
-        frames = self._layout.frames(env.target, state.pos, state.vel, state.rpy[:, 2])
+        frame = self._layout.frames(env.target, state.pos, state.vel, state.rpy[:, 2])
+        rows = [self._rows[a] for a in agents]
+        if self._history == 1:
+            obs = frame[rows, :self._width]
+        else:
+            if self._frames is None:
+                self._frames = np.repeat(frame[:, None, :], self._history, axis=1)
+            else:
+                self._frames[:, :-1] = self._frames[:, 1:]
+                self._frames[:, -1] = frame
+            obs = self._frames[rows, :, :self._width].reshape(len(rows), -1)
         if self.rng is not None and hasattr(self.policy, "rng"):
             self.policy.rng = self.rng
-        chosen = self.policy.act(frames[[self._rows[a] for a in agents], :self._width])
-        return dict(zip(agents, chosen))
+        return dict(zip(agents, self.policy.act(obs)))

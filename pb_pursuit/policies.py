@@ -100,7 +100,7 @@ ROLES = {"pid": ("chaser",), "apf": ("runner",), "straight": ("runner",), "rando
 
 FILE_SUFFIXES = (".onnx", ".zip")
 # keyword options each kind of file policy accepts through `load`
-FILE_OPTIONS = {"onnx": ("intra_op_threads",), "zip": ("frame",),
+FILE_OPTIONS = {"onnx": ("intra_op_threads",), "zip": ("frame", "velocities", "history"),
                 "released": ("axes", "stick_scale", "deterministic", "intra_op_threads")}
 
 
@@ -117,7 +117,8 @@ def load(spec, role: str, n_chasers: int = 2, act_dim: int = 4, vmax: float = 1.
       authors' released policies: wrapped by `pb_pursuit.ams_drl_released.ReleasedPolicy` (options ``axes``,
       ``stick_scale``, ``deterministic``; ``seed`` seeds its action noise); n_chasers must be 2.
     - ``*.zip`` saved by stable-baselines3: acts deterministically on the CPU; its spaces must match role,
-      n_chasers and act_dim; option ``frame`` ("world" default, or "yaw") is the frame it was trained in.
+      n_chasers and act_dim; options ``frame`` ("world" default, or "yaw"), ``velocities`` (False) and
+      ``history`` (1) are the observation options it was trained with.
     File policies return normalised actions whatever ``vmax``. ValueError for an unknown name or suffix, a
     role a policy does not play, a contract mismatch or an option the kind does not take; FileNotFoundError
     for a missing file.

@@ -8,7 +8,12 @@ An ONNX policy of this project carries its contract in the model's ``metadata_pr
 | ``pb_pursuit.n_chasers`` | integer >= 0 | the game it was trained for (the observation layout depends on it) |
 | ``pb_pursuit.act_dim`` | 3 or 4 | action width: [vx, vy, vz] or [vx, vy, vz, yaw_rate], normalised |
 | ``pb_pursuit.frame`` | "world" or "yaw" | the frame its observations are expressed in |
-| ``pb_pursuit.obs_dim`` | integer >= 1 | observation width (with ``velocities``/``history`` included) |
+| ``pb_pursuit.velocities`` | "true" or "false" | whether its observations end with the drone's own velocity |
+| ``pb_pursuit.history`` | integer >= 1 | how many frames its observations stack, newest last |
+| ``pb_pursuit.obs_dim`` | integer >= 1 | observation width, which the fields above fix |
+
+The game's options ``velocities`` and ``history`` are part of the contract: an opponent driven by an env
+(`pb_pursuit.pilots.Pilot`) is shown observations built the way it was trained.
 
 `export_metadata` writes them (and checks them), `save_onnx` writes a model atomically, `export_sb3` does both
 for a stable-baselines3 model. The graph must have one input (batch, obs_dim) and its first output must be the
@@ -33,17 +38,18 @@ ROLES = ("runner", "chaser")
 FRAMES = ("world", "yaw")
 ACT_DIMS = (3, 4)
 METADATA_PREFIX = "pb_pursuit."
-METADATA_KEYS = tuple(METADATA_PREFIX + k for k in ("role", "n_chasers", "act_dim", "frame", "obs_dim"))
+METADATA_KEYS = tuple(METADATA_PREFIX + k for k in ("role", "n_chasers", "act_dim", "frame", "velocities",
+                                                    "history", "obs_dim"))
 
 
-def observation_widths(role: str, n_chasers: int, max_history: int = 64) -> set[int]:
-    """Every observation width the game can produce for ``role``: 3 per relative vector, +3 with
-    ``velocities``, times the ``history`` length."""
+def observation_width(role: str, n_chasers: int, velocities: bool, history: int) -> int:
+    """The game's observation width for ``role``: 3 per relative vector, +3 with ``velocities``, times
+    ``history``."""
     n_vectors = n_chasers + 1 if role == "runner" else n_chasers
-    return {h * (3 * n_vectors + v) for h in range(1, max_history + 1) for v in (0, 3)} - {0}
+    return history * (3 * n_vectors + (3 if velocities else 0))
 
 
-def check_contract(role, n_chasers, act_dim, frame, obs_dim) -> dict:
+def check_contract(role, n_chasers, act_dim, frame, obs_dim, velocities=False, history=1) -> dict:
     """The contract as a dict of plain values; ValueError naming the first bad field."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, got {role!r}")
@@ -53,22 +59,28 @@ def check_contract(role, n_chasers, act_dim, frame, obs_dim) -> dict:
         raise ValueError(f"act_dim must be one of {ACT_DIMS}, got {act_dim!r}")
     if frame not in FRAMES:
         raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
-    widths = observation_widths(role, int(n_chasers))
-    if not isinstance(obs_dim, (int, np.integer)) or int(obs_dim) not in widths:
-        raise ValueError(f"obs_dim {obs_dim!r} is not an observation width of a {role} with {n_chasers} "
-                         f"chaser(s); accepted: {sorted(widths)[:6]} ... (3 per vector, +3 with velocities, "
-                         f"times history)")
+    if not isinstance(velocities, (bool, np.bool_)):
+        raise ValueError(f"velocities must be True or False, got {velocities!r}")
+    if not isinstance(history, (int, np.integer)) or isinstance(history, bool) or history < 1:
+        raise ValueError(f"history must be an integer >= 1, got {history!r}")
+    width = observation_width(role, int(n_chasers), bool(velocities), int(history))
+    if not isinstance(obs_dim, (int, np.integer)) or int(obs_dim) != width:
+        raise ValueError(f"obs_dim {obs_dim!r} does not match a {role} with {n_chasers} chaser(s), "
+                         f"velocities={bool(velocities)} and history={int(history)}, whose observations are "
+                         f"{width} wide (3 per vector, +3 with velocities, times history)")
     return {"role": role, "n_chasers": int(n_chasers), "act_dim": int(act_dim), "frame": frame,
-            "obs_dim": int(obs_dim)}
+            "velocities": bool(velocities), "history": int(history), "obs_dim": int(obs_dim)}
 
 
-def export_metadata(model, role: str, n_chasers: int, act_dim: int, frame: str, obs_dim: int):
+def export_metadata(model, role: str, n_chasers: int, act_dim: int, frame: str, obs_dim: int,
+                    velocities: bool = False, history: int = 1):
     """Write the policy contract into ``model.metadata_props`` (an onnx.ModelProto, changed in place and
     returned); existing pb_pursuit keys are replaced, other keys kept."""
-    contract = check_contract(role, n_chasers, act_dim, frame, obs_dim)
+    contract = check_contract(role, n_chasers, act_dim, frame, obs_dim, velocities, history)
     kept = [(p.key, p.value) for p in model.metadata_props if p.key not in METADATA_KEYS]
     del model.metadata_props[:]
-    for key, value in kept + [(METADATA_PREFIX + k, str(v)) for k, v in contract.items()]:
+    text = {k: (str(v).lower() if isinstance(v, bool) else str(v)) for k, v in contract.items()}
+    for key, value in kept + [(METADATA_PREFIX + k, v) for k, v in text.items()]:
         entry = model.metadata_props.add()
         entry.key, entry.value = key, value
     return model
@@ -85,10 +97,13 @@ def read_metadata(model) -> dict | None:
         raise ValueError(f"ONNX metadata lacks {missing} (has {sorted(props)})")
     raw = {k[len(METADATA_PREFIX):]: props[k] for k in METADATA_KEYS}
     try:
-        numbers = {k: int(raw[k]) for k in ("n_chasers", "act_dim", "obs_dim")}
+        numbers = {k: int(raw[k]) for k in ("n_chasers", "act_dim", "history", "obs_dim")}
     except ValueError as exc:
         raise ValueError(f"ONNX metadata holds a non-integer count: {raw}") from exc
-    return check_contract(raw["role"], numbers["n_chasers"], numbers["act_dim"], raw["frame"], numbers["obs_dim"])
+    if raw["velocities"] not in ("true", "false"):
+        raise ValueError(f"ONNX metadata pb_pursuit.velocities must be 'true' or 'false', got {raw['velocities']!r}")
+    return check_contract(raw["role"], numbers["n_chasers"], numbers["act_dim"], raw["frame"], numbers["obs_dim"],
+                          raw["velocities"] == "true", numbers["history"])
 
 
 def save_onnx(model, path) -> Path:
@@ -101,17 +116,19 @@ def save_onnx(model, path) -> Path:
     return target
 
 
-def export_sb3(model, path, role: str, n_chasers: int, frame: str, opset: int = 17) -> Path:
+def export_sb3(model, path, role: str, n_chasers: int, frame: str, velocities: bool = False, history: int = 1,
+               opset: int = 17) -> Path:
     """Export a stable-baselines3 model's deterministic action (before clipping) to ONNX with its contract.
 
     Input "obs" (batch, obs_dim), output "actions" (batch, act_dim); `OnnxPolicy` clips to [-1, 1] as SB3's
-    ``predict`` does. ``frame`` is the observation frame the model was trained in (SB3 does not record it).
+    ``predict`` does. ``frame``, ``velocities`` and ``history`` are the observation options the model was
+    trained with (SB3 does not record them).
     """
     import onnx
     import torch
 
     obs_dim, act_dim = _sb3_widths(model.observation_space, model.action_space)
-    contract = check_contract(role, n_chasers, act_dim, frame, obs_dim)
+    contract = check_contract(role, n_chasers, act_dim, frame, obs_dim, velocities, history)
     low, high = model.action_space.low, model.action_space.high
     if not (np.all(low == -1.0) and np.all(high == 1.0)):
         raise ValueError(f"export_sb3 needs the game's Box(-1, 1) action space (SB3 rescales others outside "
@@ -163,9 +180,11 @@ def _check_request(what: str, contract: dict, role: str, n_chasers: int, act_dim
 class FilePolicy:
     """Common part of file-backed policies: the contract attributes and the observation width check."""
 
-    def __init__(self, path: Path, role: str, n_chasers: int, act_dim: int, frame: str, obs_dim: int):
-        self.path, self.role, self.n_chasers, self.act_dim = path, role, n_chasers, act_dim
-        self.frame, self.obs_dim = frame, obs_dim
+    def __init__(self, path: Path, contract: dict):
+        self.path = path
+        self.role, self.n_chasers, self.act_dim = contract["role"], contract["n_chasers"], contract["act_dim"]
+        self.frame, self.velocities, self.history = contract["frame"], contract["velocities"], contract["history"]
+        self.obs_dim = contract["obs_dim"]
 
     def _observations(self, obs_batch) -> np.ndarray:
         obs = np.atleast_2d(np.asarray(obs_batch, dtype=np.float32))
@@ -201,7 +220,7 @@ class OnnxPolicy(FilePolicy):
             raise ValueError(f"{path} carries no pb_pursuit metadata (keys {list(METADATA_KEYS)}): write them "
                              f"with pb_pursuit.policy_files.export_metadata before saving")
         _check_request(str(path), contract, role, n_chasers, act_dim)
-        super().__init__(Path(path), role, n_chasers, act_dim, contract["frame"], contract["obs_dim"])
+        super().__init__(Path(path), contract)
         self.session = onnx_session(model.SerializeToString(), intra_op_threads)
         inputs = [i.name for i in self.session.get_inputs()]
         if len(inputs) != 1:
@@ -228,12 +247,14 @@ class OnnxPolicy(FilePolicy):
 class SB3Policy(FilePolicy):
     """A stable-baselines3 model (.zip), acting deterministically on the CPU.
 
-    The zip records its spaces but not the observation frame: ``frame`` says which one it was trained in
-    (default "world", the game's default). The model is rebuilt from the zip's policy class and weights, so
-    any SB3 algorithm (PPO, A2C, SAC, TD3) loads without naming it.
+    The zip records its spaces but not the observation options: ``frame`` (default "world"), ``velocities``
+    (False) and ``history`` (1) say which it was trained with (the game's defaults by default). The model is
+    rebuilt from the zip's policy class and weights, so any SB3 algorithm (PPO, A2C, SAC, TD3) loads without
+    naming it.
     """
 
-    def __init__(self, path, role: str, n_chasers: int, act_dim: int, frame: str = "world"):
+    def __init__(self, path, role: str, n_chasers: int, act_dim: int, frame: str = "world",
+                 velocities: bool = False, history: int = 1):
         from stable_baselines3.common.save_util import load_from_zip_file
 
         data, params, _ = load_from_zip_file(path, device="cpu", print_system_info=False)
@@ -241,11 +262,11 @@ class SB3Policy(FilePolicy):
             raise ValueError(f"{path} is not a stable-baselines3 model (no policy class or weights in the zip)")
         obs_dim, model_act_dim = _sb3_widths(data["observation_space"], data["action_space"])
         try:
-            contract = check_contract(role, n_chasers, model_act_dim, frame, obs_dim)
+            contract = check_contract(role, n_chasers, model_act_dim, frame, obs_dim, velocities, history)
         except ValueError as exc:
             raise ValueError(f"{path}: {exc}") from None
         _check_request(str(path), contract, role, n_chasers, act_dim)
-        super().__init__(Path(path), role, n_chasers, act_dim, frame, obs_dim)
+        super().__init__(Path(path), contract)
         policy_class, kwargs = data["policy_class"], dict(data.get("policy_kwargs", {}))
         if "use_sde" in inspect.signature(policy_class).parameters:  # on-policy algorithms pass it apart
             kwargs.setdefault("use_sde", data.get("use_sde", False))

@@ -65,17 +65,19 @@ def test_onnx_metadata_round_trip_keeps_foreign_keys():
     model = onnx.load(RUNNER_ONNX)
     entry = model.metadata_props.add()
     entry.key, entry.value = "author", "someone"
-    policy_files.export_metadata(model, role="chaser", n_chasers=3, act_dim=3, frame="yaw", obs_dim=2 * 9)
-    policy_files.export_metadata(model, role="chaser", n_chasers=3, act_dim=3, frame="yaw", obs_dim=3 * 12)
+    policy_files.export_metadata(model, role="chaser", n_chasers=3, act_dim=3, frame="yaw", obs_dim=2 * 9,
+                                 history=2)
+    policy_files.export_metadata(model, role="chaser", n_chasers=3, act_dim=3, frame="yaw", obs_dim=3 * 12,
+                                 velocities=True, history=3)
     assert policy_files.read_metadata(model) == {"role": "chaser", "n_chasers": 3, "act_dim": 3, "frame": "yaw",
-                                                 "obs_dim": 36}
+                                                 "velocities": True, "history": 3, "obs_dim": 36}
     assert [p.key for p in model.metadata_props].count("pb_pursuit.obs_dim") == 1
     assert {p.key: p.value for p in model.metadata_props}["author"] == "someone"
     assert policy_files.read_metadata(onnx.load(RUNNER_ONNX)) is None
 
 
 @pytest.mark.parametrize("field, value", [("role", "pilot"), ("n_chasers", -1), ("act_dim", 2), ("frame", "body"),
-                                          ("obs_dim", 5)])
+                                          ("obs_dim", 5), ("obs_dim", 18), ("velocities", "yes"), ("history", 0)])
 @needs_released
 def test_export_metadata_rejects_a_bad_contract(field, value):
     contract = {"role": "runner", "n_chasers": 2, "act_dim": 4, "frame": "world", "obs_dim": 9, field: value}
@@ -112,7 +114,7 @@ def test_onnx_without_metadata_or_with_a_wrong_width_raises(trained):
 
 
 def test_zip_space_mismatch_raises(trained):
-    with pytest.raises(ValueError, match="obs_dim 3 is not an observation width of a runner with 2"):
+    with pytest.raises(ValueError, match="obs_dim 3 does not match a runner with 2 chaser"):
         policies.load(trained["zip"], role="runner", n_chasers=2)
     with pytest.raises(ValueError, match="act_dim=4"):
         policies.load(trained["zip"], role="runner", n_chasers=0, act_dim=3)
@@ -136,7 +138,7 @@ def test_bad_specs_raise_clearly(tmp_path, trained):
         policies.load(tmp_path / "junk.zip", role="runner")
     with pytest.raises(ValueError, match=r"takes no options, got \['deterministic'\]"):
         policies.load("pid", role="chaser", deterministic=True)
-    with pytest.raises(ValueError, match=r"\['axes'\] do not apply .*accepted: \['frame'\]"):
+    with pytest.raises(ValueError, match=r"\['axes'\] do not apply .*accepted: \['frame', 'velocities', 'history'\]"):
         policies.load(trained["zip"], role="runner", n_chasers=0, axes="+x+y+z")
     with pytest.raises(ValueError, match="role"):
         policies.load(RUNNER_ONNX, role="pilot")
