@@ -84,16 +84,14 @@ def cmd_view(args) -> int:
 
 def cmd_calibrate(args) -> int:
     from pb_pursuit import flight_log, sysid
-    from pb_pursuit.params import TelloParams
 
     out = Path(args.out)
     try:
         flight = flight_log.read_log(args.log)
-        base = TelloParams.from_urdf(args.urdf)
         with Progress(console=console, transient=True) as progress:
             task = progress.add_task(f"fitting {Path(args.log).name}, then replaying it in the simulator",
                                      total=1 + sysid.REPLAY_ITERATIONS)
-            calibration = sysid.calibrate(flight, drone=args.drone, base=base, log_name=Path(args.log).name,
+            calibration = sysid.calibrate(flight, drone=args.drone, urdf=args.urdf, log_name=Path(args.log).name,
                                           smoothing_s=args.smoothing, progress=lambda: progress.advance(task))
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         console.print(f"[red]{escape(str(exc))}[/red]")
@@ -109,12 +107,13 @@ def cmd_calibrate(args) -> int:
     console.print(results_table("simulator parameters", [{"parameter": k, "value": v}
                                                        for k, v in calibration.params.items()]
                                 + [{"parameter": "action_delay [s]", "value": calibration.action_delay}]))
-    console.print(f"calibration: {yaml_path}")
+    console.print(f"calibration: {yaml_path} (on {calibration.urdf or 'the shipped tello.urdf'})")
     console.print(f"plot: {png}")
     if args.json:
         write_json(args.json, {"params": calibration.params, "action_delay": calibration.action_delay,
                                 "dead_time": calibration.dead_time, "simulator_lag": calibration.simulator_lag,
-                                "fit": calibration.fit, "yaml": str(yaml_path), "plot": str(png)})
+                                "fit": calibration.fit, "urdf": calibration.urdf, "yaml": str(yaml_path),
+                                "plot": str(png)})
     return 0
 
 

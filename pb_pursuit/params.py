@@ -121,11 +121,18 @@ class TelloParams:
 
     @classmethod
     def from_calibration(cls, path: str | Path, urdf: str | Path | None = None) -> "TelloParams":
-        """The URDF's parameters (default: the shipped ``tello.urdf``) with the fields a `pb-pursuit calibrate`
-        YAML fitted on top; unknown keys in the YAML raise ValueError."""
+        """The fields a `pb-pursuit calibrate` YAML fitted, on top of the URDF it was calibrated against (the one
+        it records; the shipped ``tello.urdf`` if it records none) or of ``urdf`` where given. Unknown keys in
+        the YAML, or a recorded URDF that no longer exists, raise ValueError."""
         from pb_pursuit.sysid import read_calibration  # sysid imports this module: import it when called
 
-        return cls.from_urdf(urdf).replace(**read_calibration(path).params)
+        calibration = read_calibration(path)
+        if urdf is None and calibration.urdf is not None:
+            urdf = calibration.urdf
+            if not Path(urdf).is_file():
+                raise ValueError(f"{path} was calibrated against the URDF {urdf}, which no longer exists; pass "
+                                 f"urdf= (its new path) to TelloParams.from_calibration")
+        return cls.from_urdf(urdf).replace(**calibration.params)
 
     def replace(self, **changes) -> "TelloParams":
         """A copy with some fields changed (validated like the original)."""

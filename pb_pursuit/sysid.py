@@ -20,7 +20,9 @@ Per axis (forward, left, up: body yaw frame velocities; yaw rate) the fit finds 
    over is the latency the simulator must add (``action_delay``). The simulator's own lag is reported too.
 
 The result is written as a YAML (`write_calibration`) that `TelloParams.from_calibration` and the latency
-presets (`read_calibration(path).action_delay`) read, with a plot of measured vs fitted response beside it.
+presets (`read_calibration(path).action_delay`) read, with a plot of measured vs fitted response beside it. The
+YAML records the URDF the fit was laid on (its absolute path; null for the shipped ``tello.urdf``), so that
+`TelloParams.from_calibration` rebuilds the same drone.
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ import numpy as np
 import yaml
 
 from pb_pursuit.arena import ArenaConfig
+from pb_pursuit.assets import urdf_path
 from pb_pursuit.atomic_write import atomic_path, write_text
 from pb_pursuit.flight_log import FlightLog, make_log
 from pb_pursuit.params import TelloParams
@@ -57,7 +60,8 @@ REPLAY_ITERATIONS = 5
 REPLAY_HZ = 240  # the replay changes commands at every physics substep, so their timing is kept to 4 ms
 REPLAY_ARENA = ArenaConfig(size=(60.0, 60.0, 30.0), target_position=(29.0, 29.0, 0.1))  # no walls in reach
 REPLAY_START = (0.0, 0.0, 15.0)
-_TOP_KEYS = {"log", "drone", "date", "params", "action_delay", "dead_time", "simulator_lag", "fit"}
+_TOP_KEYS = {"log", "drone", "date", "urdf", "params", "action_delay", "dead_time", "simulator_lag", "fit"}
+_REQUIRED_KEYS = _TOP_KEYS - {"urdf"}  # YAMLs written before the URDF was recorded were laid on the shipped one
 _FIT_KEYS = {"gain", "tau", "dead_time", "r2", "rmse", "samples"}
 
 
@@ -104,7 +108,8 @@ class Calibration:
     """What `calibrate` found: ``params`` (TelloParams fields for the simulator), ``action_delay`` [s] (the
     latency the simulator must add: mean of ``dead_time`` over the fitted axes), per-axis ``dead_time`` and
     ``simulator_lag`` [s], the per-axis ``fit`` summaries (gain, tau, dead_time, r2, rmse, samples), the log's
-    name, the drone and the date. From `calibrate` also ``response``, the log's ``axis_fits`` and the
+    name, the drone, the date and ``urdf``, the absolute path of the URDF that supplied every other parameter
+    (None: the shipped ``tello.urdf``). From `calibrate` also ``response``, the log's ``axis_fits`` and the
     simulator ``replay`` (its measured response with the calibrated parameters), for the plot; a calibration
     read back from YAML has them as None."""
 
@@ -116,6 +121,7 @@ class Calibration:
     log: str
     drone: str
     date: str
+    urdf: str | None
     response: Response | None = dataclasses.field(default=None, repr=False, compare=False)
     axis_fits: dict | None = dataclasses.field(default=None, repr=False, compare=False)
     replay: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
@@ -245,13 +251,14 @@ def fit_log(response: Response) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------ calibrating
-def calibrate(flight: FlightLog, drone: str | None = None, base: TelloParams | None = None,
+def calibrate(flight: FlightLog, drone: str | None = None, urdf: str | Path | None = None,
               log_name: str = "", smoothing_s: float = 0.15, progress=None) -> Calibration:
     """Fit the log (one drone's rows; ``drone`` selects one in a shared log) and find the simulator parameters
-    that reproduce the fit (module docstring, step 3). ``base`` (default: the shipped URDF) supplies every
-    parameter the log does not excite; ``progress`` is called once per fit or replay."""
+    that reproduce the fit (module docstring, step 3). ``urdf`` (default: the shipped ``tello.urdf``) supplies
+    every parameter the log does not excite and is recorded in the calibration; ``progress`` is called once per
+    fit or replay."""
     flight = flight.of_drone(drone)
-    base = base if base is not None else TelloParams.from_urdf()
+    base = TelloParams.from_urdf(urdf)
     response = measure_response(flight, smoothing_s=smoothing_s)
     fits = fit_log(response)
     if not fits:
@@ -303,8 +310,17 @@ def calibrate(flight: FlightLog, drone: str | None = None, base: TelloParams | N
         params={name: float(getattr(params, name)) for g in groups for name in GROUP_PARAMS[g]},
         action_delay=float(np.mean(list(dead_time.values()))), dead_time=dead_time, simulator_lag=lag,
         fit={a: fits[a].summary() for a in fits}, log=log_name, drone=str(flight.drone[0]),
-        date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), urdf=_recorded_urdf(urdf),
         response=response, axis_fits=fits, replay=replay_signal)
+
+
+def _recorded_urdf(urdf):
+    """How a calibration names its URDF: None for the shipped one (wherever the package is installed), else
+    the absolute path."""
+    if urdf is None:
+        return None
+    path = Path(urdf).resolve()
+    return None if path == urdf_path("tello.urdf").resolve() else str(path)
 
 
 def _next_guess(value, got, wanted, previous):
@@ -359,13 +375,14 @@ def fly_commands(params: TelloParams, t, cmd, yaw0: float = 0.0) -> FlightLog:
 def write_calibration(calibration: Calibration, path: str | Path) -> Path:
     """Write the calibration YAML (a temporary name, then renamed)."""
     data = {
-        "log": calibration.log, "drone": calibration.drone, "date": calibration.date,
+        "log": calibration.log, "drone": calibration.drone, "date": calibration.date, "urdf": calibration.urdf,
         "params": calibration.params,
         "action_delay": calibration.action_delay, "dead_time": calibration.dead_time,
         "simulator_lag": calibration.simulator_lag,
         "fit": calibration.fit,
     }
     header = ("# pb-pursuit calibrate: a Tello's velocity response fitted from a flight log.\n"
+              "# urdf: the URDF every parameter not in params comes from (null: the shipped tello.urdf).\n"
               "# params: TelloParams fields for the simulator (TelloParams.from_calibration). action_delay [s]: the\n"
               "# command latency the simulator must add (Latency.from_spec({'calibration': this file})), the mean\n"
               "# of dead_time per axis, which is the log's dead time less the simulator's own lag (simulator_lag).\n"
@@ -375,14 +392,16 @@ def write_calibration(calibration: Calibration, path: str | Path) -> Path:
 
 
 def read_calibration(path: str | Path) -> Calibration:
-    """Read a calibration YAML; unknown keys, unknown TelloParams fields or missing entries raise ValueError."""
+    """Read a calibration YAML; unknown keys, unknown TelloParams fields or missing entries raise ValueError.
+    A YAML without ``urdf`` (written before it was recorded) was laid on the shipped URDF; a relative ``urdf``
+    is taken from the YAML's folder."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"calibration file {path} does not exist")
     data = yaml.safe_load(path.read_text())
     if not isinstance(data, dict):
         raise ValueError(f"{path}: a calibration YAML is a mapping with keys {sorted(_TOP_KEYS)}")
-    _check_keys(data, _TOP_KEYS, _TOP_KEYS, str(path))
+    _check_keys(data, _TOP_KEYS, _REQUIRED_KEYS, str(path))
     sections = {name: data[name] or {} for name in ("params", "dead_time", "simulator_lag", "fit")}
     _check_keys(sections["params"], set(CALIBRATED_FIELDS), set(), f"{path}: params")
     for name in ("dead_time", "simulator_lag", "fit"):
@@ -392,9 +411,13 @@ def read_calibration(path: str | Path) -> Calibration:
     delay = data["action_delay"]
     if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not (np.isfinite(delay) and delay >= 0):
         raise ValueError(f"{path}: action_delay must be a number >= 0 [s], got {delay!r}")
+    urdf = data.get("urdf")
+    if urdf is not None and not (isinstance(urdf, str) and urdf):
+        raise ValueError(f"{path}: urdf must be the path of a URDF, or null for the shipped tello.urdf; got {urdf!r}")
     return Calibration(params=dict(sections["params"]), action_delay=float(delay), dead_time=sections["dead_time"],
                        simulator_lag=sections["simulator_lag"], fit=sections["fit"], log=str(data["log"]),
-                       drone=str(data["drone"]), date=str(data["date"]))
+                       drone=str(data["drone"]), date=str(data["date"]),
+                       urdf=None if urdf is None else str((path.parent / urdf).resolve()))
 
 
 def read_dead_time(path: str | Path) -> float:

@@ -1,14 +1,19 @@
-"""System identification: the flight-log format, the FOPDT fit, and `calibrate` recovering the parameters of
-logs flown by the real Simulator with known gains, time constants and command latency."""
+"""System identification: the flight-log format, the FOPDT fit, `calibrate` recovering the parameters of logs
+flown by the real Simulator with known gains, time constants and command latency, and the calibration fed back
+into the simulator (its URDF, its parameters, its latency through an env's CommandLink) reproducing the log."""
 import json
 import math
+import re
 
 import numpy as np
 import pytest
 import yaml
 
 from pb_pursuit import Simulator, TelloParams, flight_log, sysid
+from pb_pursuit.assets import urdf_path
 from pb_pursuit.cli import main
+from pb_pursuit.latency import Latency
+from pb_pursuit.perturbation import Perturbations
 
 LOG_HZ, SIM_HZ = 48, 240  # the runner logs and commands at 48 Hz; the simulator takes commands every substep
 
@@ -46,6 +51,25 @@ def fly_log(params, delay_s, axes=(0, 1, 2, 3), seconds_per_axis=6.0, noise=0.00
     return flight_log.make_log(
         t, flight_log.rc_from_velocity(cmds, params.vmax, params.yaw_rate_max), cmds,
         np.array(pos) + rng.normal(0.0, noise, (len(t), 3)), _quat_multiply(turn, np.array(quat)), drone="tello-1")
+
+
+def replay_log(flight, params, latency, seed=0):
+    """Fly a log's commands again as fly_log flew them (each held for its row, at SIM_HZ, from the same
+    hover), through the perturbations a game env applies: the drone receives them through the CommandLink
+    with the delays ``latency`` draws. Logged at the log's rows, without mocap noise."""
+    perturbations = Perturbations(None, latency, [params], pyb_hz=SIM_HZ, ctrl_hz=SIM_HZ)
+    perturbations.seed(seed)
+    pos, quat = [], []
+    with Simulator(1, pyb_hz=SIM_HZ, ctrl_hz=SIM_HZ, params=params) as sim:
+        perturbations.begin(sim)
+        sim.reset([[0.0, 0.0, 1.5]])
+        for cmd in flight.cmd:
+            state = sim.state
+            pos.append(state.pos[0])
+            quat.append(state.quat[0])
+            for _ in range(SIM_HZ // LOG_HZ):
+                sim.step(cmd[None])
+    return flight_log.make_log(flight.t, flight.rc, flight.cmd, np.array(pos), np.array(quat))
 
 
 def _quat_multiply(a, b):
@@ -240,6 +264,7 @@ def test_the_calibration_yaml_feeds_params_and_latency(known_calibration, tmp_pa
     assert [p.name for p in tmp_path.iterdir()] == ["tello.yaml"]
     data = yaml.safe_load(path.read_text())
     assert data["log"] == "known.csv" and data["drone"] == "tello-1" and data["date"].startswith("20")
+    assert data["urdf"] is None  # calibrated against the shipped URDF
     params = TelloParams.from_calibration(path)
     for name, value in calibration.params.items():
         assert getattr(params, name) == pytest.approx(value, abs=1e-6), name
@@ -258,6 +283,7 @@ def test_the_calibration_yaml_feeds_params_and_latency(known_calibration, tmp_pa
     (lambda d: d["fit"]["up"].pop("tau"), r"fit: up: missing key\(s\) \['tau'\]"),
     (lambda d: d.update(action_delay=-0.1), "action_delay must be a number >= 0"),
     (lambda d: d["params"].update(vel_tau_xy=-0.2), "vel_tau_xy must be > 0"),
+    (lambda d: d.update(urdf=3), "urdf must be the path of a URDF, or null for the shipped tello.urdf; got 3"),
 ])
 def test_bad_calibration_files_are_refused(known_calibration, tmp_path, edit, match):
     path = sysid.write_calibration(known_calibration[1], tmp_path / "tello.yaml")
@@ -268,12 +294,25 @@ def test_bad_calibration_files_are_refused(known_calibration, tmp_path, edit, ma
         TelloParams.from_calibration(path)
 
 
+def _urdf_with(path, name, value):
+    """A copy of the shipped tello.urdf at ``path`` with its <param name=name> set to ``value``."""
+    text, count = re.subn(rf'(<param name="{name}" value=")[^"]*"', rf'\g<1>{value}"',
+                          urdf_path("tello.urdf").read_text())
+    assert count == 1
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return path
+
+
 def test_cli_calibrate_writes_yaml_plot_and_table(tmp_path, capsys, tello):
-    """Only forward and up excited: the other axes keep the URDF's values and are not in the YAML."""
+    """Only forward and up excited, on a URDF of our own: the other axes keep that URDF's values and are not in
+    the YAML, which records the URDF, so that from_calibration lays the fit on it again."""
     log_path = flight_log.write_log(tmp_path / "two_axes.csv", fly_log(
         tello.replace(vel_gain_xy=0.9, vel_tau_xy=0.35, vel_tau_z=0.4), delay_s=3 / LOG_HZ, axes=(0, 2), seed=5))
+    urdf = _urdf_with(tmp_path / "models" / "my_tello.urdf", "vel_tau_yaw", 0.23)
     out = tmp_path / "cal"
-    assert main(["calibrate", str(log_path), "--out", str(out), "--json", str(tmp_path / "cal.json")]) == 0
+    assert main(["calibrate", str(log_path), "--out", str(out), "--urdf", str(urdf),
+                 "--json", str(tmp_path / "cal.json")]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["tello.png", "tello.yaml"]
     png = (out / "tello.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20000
@@ -282,9 +321,54 @@ def test_cli_calibrate_writes_yaml_plot_and_table(tmp_path, capsys, tello):
     assert set(result["params"]) == {"vel_gain_xy", "vel_tau_xy", "vel_gain_z", "vel_tau_z"}
     assert result["params"]["vel_tau_xy"] == pytest.approx(0.35, rel=0.1)
     assert result["action_delay"] == pytest.approx(3 / LOG_HZ, abs=1 / LOG_HZ)
-    assert TelloParams.from_calibration(out / "tello.yaml").vel_tau_yaw == tello.vel_tau_yaw
+    assert result["urdf"] == str(urdf.resolve())
+    assert yaml.safe_load((out / "tello.yaml").read_text())["urdf"] == str(urdf.resolve())
+    calibrated = TelloParams.from_calibration(out / "tello.yaml")
+    assert calibrated.vel_tau_yaw == 0.23
+    assert calibrated.vel_tau_xy == pytest.approx(result["params"]["vel_tau_xy"], abs=1e-6)
+    assert TelloParams.from_calibration(out / "tello.yaml", urdf=urdf_path("tello.urdf")).vel_tau_yaw \
+        == tello.vel_tau_yaw  # an explicit urdf= wins
     printed = capsys.readouterr().out
     assert "forward" in printed and "vel_tau_xy" in printed and "action_delay" in printed and "tello.yaml" in printed
+    assert "my_tello.urdf" in printed.replace("\n", "")  # rich wraps long paths
+    urdf.unlink()
+    with pytest.raises(ValueError, match=rf"calibrated against the URDF {re.escape(str(urdf.resolve()))}, which no "
+                                         rf"longer exists; pass urdf="):
+        TelloParams.from_calibration(out / "tello.yaml")
+
+
+def test_a_yaml_without_urdf_is_laid_on_the_shipped_one_and_a_relative_urdf_on_its_folder(known_calibration,
+                                                                                            tmp_path, tello):
+    path = sysid.write_calibration(known_calibration[1], tmp_path / "tello.yaml")
+    data = yaml.safe_load(path.read_text())
+    del data["urdf"]  # as written before the URDF was recorded
+    path.write_text(yaml.safe_dump(data))
+    assert sysid.read_calibration(path).urdf is None
+    old = TelloParams.from_calibration(path)
+    assert old.replace(**{name: getattr(tello, name) for name in known_calibration[1].params}) == tello
+    _urdf_with(tmp_path / "tilted.urdf", "max_tilt", 0.3)
+    path.write_text(yaml.safe_dump({**data, "urdf": "tilted.urdf"}))
+    assert sysid.read_calibration(path).urdf == str((tmp_path / "tilted.urdf").resolve())
+    assert TelloParams.from_calibration(path).max_tilt == 0.3
+
+
+def test_the_calibrated_latency_through_a_command_link_reproduces_the_logged_dead_time(known_calibration,
+                                                                                       tmp_path):
+    """The loop closed: the log's calibration YAML -> TelloParams and Latency -> the env's CommandLink ->
+    the same commands flown again -> fitted like the log, each axis' dead time is the log's."""
+    log_path, calibration = known_calibration
+    yaml_path = sysid.write_calibration(calibration, tmp_path / "tello.yaml")
+    latency = Latency.from_spec({"calibration": str(yaml_path)})
+    assert latency.action_delay == pytest.approx(calibration.action_delay, abs=1e-6)
+    logged = sysid.read_calibration(yaml_path).fit
+    replay = replay_log(flight_log.read_log(log_path), TelloParams.from_calibration(yaml_path), latency)
+    replayed = sysid.fit_log(sysid.measure_response(replay))
+    for axis in sysid.AXES:
+        # the link carries most of the dead time: a replay without it would miss by over three control periods
+        assert logged[axis]["dead_time"] - calibration.simulator_lag[axis] > 3 / LOG_HZ, axis
+        assert replayed[axis].dead_time == pytest.approx(logged[axis]["dead_time"], abs=1 / LOG_HZ), axis
+        assert replayed[axis].gain == pytest.approx(logged[axis]["gain"], rel=0.05), axis
+        assert replayed[axis].tau == pytest.approx(logged[axis]["tau"], rel=0.10), axis
 
 
 def test_cli_calibrate_reports_a_bad_log(tmp_path, capsys):
