@@ -67,6 +67,7 @@ class RunnerEnv(gym.Env):
 
 class RunnerNavEnv(RunnerEnv):
     def __init__(self, scenario="random", render_mode=None, **game_config):
-        game_config.pop("n_chasers", None)
+        if game_config.pop("n_chasers", 0) != 0:
+            raise ValueError("RunnerNav-v0 is the runner alone (n_chasers=0); for chasers use pb_pursuit/Runner-v0")
         super().__init__(chaser_policy="random", n_chasers=0, scenario=scenario, render_mode=render_mode,
                          **game_config)

@@ -56,10 +56,11 @@ PRESETS = {
         # +-20 % and still transfer; a Tello's mass varies with its battery and guards by about 10 %.
         "mass": {"rel": 0.2},
         "inertia": {"rel": 0.2},
-        # Per-motor thrust scatter: 1-5 % in the same literature; a 5 % normal factor, cut at 3 sigma.
+        # Thrust-coefficient scatter between drones and propeller sets: 1-5 % in the same literature; one 5 %
+        # normal factor per drone, cut at 3 sigma.
         "kf": {"rel_normal": 0.05},
         "km": {"rel": 0.2},  # a scaled assumption (see tello.urdf): wide on purpose
-        "motor_tau": {"range": [0.02, 0.06]},  # coreless motors: 20-60 ms around the 30 ms assumption
+        "motor_tau": {"rel": 0.3},  # coreless motors: 21-39 ms around the 30 ms assumption
         "drag": {"rel": 0.3},  # drag areas are estimated from the spec sheet, +-30 %
         "downwash": {"rel": 0.3},  # the momentum-theory wake is an idealisation
         # The Tello's onboard velocity loop is identified from flight logs (pb-pursuit calibrate); +-15 %

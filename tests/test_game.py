@@ -227,3 +227,8 @@ def test_yaw_frames_need_the_yaws():
     layout = game.ObservationLayout(game.GameConfig(n_chasers=1, frame="yaw"))
     with pytest.raises(ValueError, match="yaws"):
         layout.frames(np.zeros(3), np.ones((2, 3)), np.zeros((2, 3)))
+
+
+def test_runnernav_refuses_chasers():
+    with pytest.raises(ValueError, match="Runner-v0"):
+        gym.make("pb_pursuit/RunnerNav-v0", n_chasers=2)

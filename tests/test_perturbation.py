@@ -46,6 +46,19 @@ def test_a_heavier_drone_needs_more_rpm_to_hover(make_game):
     assert np.linalg.norm(heavy.sim.state.pos[0] - start) < 0.03  # it still holds its place
 
 
+def test_a_weaker_propeller_needs_more_rpm_and_every_draw_reaches_the_simulator(make_game):
+    env = make_game(n_chasers=1, randomization={"kf": {"range": [8.0e-10, 8.0e-10]}, "motor_tau": {"rel": 0.3},
+                                                "drag": {"rel": 0.3}, "vel_tau": {"rel": 0.2}})
+    _, infos = env.reset(seed=1)
+    assert _hover_rpm(env) == pytest.approx(np.sqrt(NOMINAL.mass * GRAVITY / (4 * 8.0e-10)), rel=0.01)
+    for agent, prm in zip(env.possible_agents, env.sim.params):
+        for field, value in infos[agent]["params"].items():
+            assert getattr(prm, field) == value, field
+    rows = env.sim._param_rows  # what the compiled kernel reads
+    from pb_pursuit.params import COLUMNS
+    np.testing.assert_allclose(rows[:, COLUMNS["motor_tau"]], [infos[a]["params"]["motor_tau"] for a in env.agents])
+
+
 def test_same_seed_same_draws_and_each_drone_its_own(make_game):
     a, b = (make_game(n_chasers=2, randomization="tello") for _ in range(2))
     _, infos_a = a.reset(seed=4)
