@@ -6,8 +6,8 @@ from rich.table import Table
 
 
 def results_table(title: str, rows: list[dict]) -> Table:
-    """A rich Table titled ``title`` with a column per key of ``rows[0]`` (text left-aligned, numbers
-    right-aligned) and a line per row; floats are shown to 3 decimals. Title, keys and values are shown as
+    """A rich Table titled ``title`` with a column per key of ``rows[0]`` (columns holding any number
+    right-aligned, text left-aligned) and a line per row; floats are shown to 3 decimals. Title, keys and values are shown as
     written, never read as rich markup (``[s]`` is a unit, not strike-through)."""
     if not isinstance(rows, (list, tuple)) or not rows or not all(isinstance(row, dict) for row in rows):
         raise ValueError(f"rows must be a non-empty list of dicts, got {rows!r}")
@@ -17,7 +17,8 @@ def results_table(title: str, rows: list[dict]) -> Table:
             raise ValueError(f"rows[{i}] has the keys {list(row)}, but rows[0] has {keys}: every row needs the same")
     table = Table(title=escape(title))
     for key in keys:
-        table.add_column(escape(key), justify="left" if isinstance(rows[0][key], str) else "right")
+        numeric = any(isinstance(row[key], (int, float)) and not isinstance(row[key], bool) for row in rows)
+        table.add_column(escape(key), justify="right" if numeric else "left")
     for row in rows:
         table.add_row(*(escape(f"{v:.3f}" if isinstance(v, float) else str(v)) for v in row.values()))
     return table
