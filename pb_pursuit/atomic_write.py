@@ -70,3 +70,16 @@ def write_json(target: str | os.PathLike, data, indent: int = 2) -> Path:
     """Write ``data`` as indented JSON to ``target`` through `atomic_path`; returns the target as a Path. Data
     JSON cannot encode raises TypeError before any file is touched."""
     return write_text(target, json.dumps(data, indent=indent))
+
+
+def save_figure(fig, target: str | os.PathLike, **savefig_kwargs) -> Path:
+    """Save a matplotlib figure to ``target`` atomically (the format from its suffix) and close the figure,
+    even when saving fails; returns the target path."""
+    import matplotlib.pyplot as plt
+
+    try:
+        with atomic_path(target) as temporary:
+            fig.savefig(temporary, **savefig_kwargs)
+    finally:
+        plt.close(fig)
+    return Path(target)

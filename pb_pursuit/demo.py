@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pb_pursuit.atomic_write import atomic_path
+from pb_pursuit.atomic_write import save_figure
 from pb_pursuit.simulator import Simulator
 
 # (duration [s], body-frame command [vx, vy, vz, yaw_rate] per drone); drone 0 is the runner (white)
@@ -72,9 +72,4 @@ def plot(flight: dict, path: Path) -> Path:
     ax_v.legend()
     ax_v.grid(alpha=0.3)
     fig.tight_layout()
-    try:
-        with atomic_path(path) as temporary:
-            fig.savefig(temporary, dpi=110)
-    finally:
-        plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)

@@ -36,7 +36,7 @@ import yaml
 
 from pb_pursuit.arena import ArenaConfig
 from pb_pursuit.assets import urdf_path
-from pb_pursuit.atomic_write import atomic_path, write_text
+from pb_pursuit.atomic_write import save_figure, write_text
 from pb_pursuit.flight_log import FlightLog, make_log
 from pb_pursuit.params import TelloParams
 
@@ -472,10 +472,4 @@ def plot_calibration(calibration: Calibration, path: str | Path) -> Path:
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(f"{calibration.log or 'flight log'}, drone {calibration.drone}: measured vs fitted response")
     fig.tight_layout()
-    path = Path(path)
-    try:
-        with atomic_path(path) as temporary:
-            fig.savefig(temporary, dpi=100)
-    finally:
-        plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=100)

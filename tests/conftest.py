@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from pb_pursuit import Simulator, TelloParams
+from pb_pursuit import Simulator, TelloParams, pursuit_evasion_v0
 
 
 @pytest.fixture(scope="session")
@@ -22,6 +22,21 @@ def make_sim():
     yield make
     for sim in made:
         sim.close()
+
+
+@pytest.fixture
+def make_game():
+    """PettingZoo game factory (pursuit_evasion_v0.parallel_env); every game made is closed after the test."""
+    made = []
+
+    def make(**kwargs):
+        env = pursuit_evasion_v0.parallel_env(**kwargs)
+        made.append(env)
+        return env
+
+    yield make
+    for env in made:
+        env.close()
 
 
 def fly(sim, cmd, seconds):

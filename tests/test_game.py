@@ -32,22 +32,8 @@ def run(env, actions_for, steps=1000):
     raise AssertionError("episode did not end")
 
 
-@pytest.fixture
-def make_env():
-    made = []
-
-    def make(**kwargs):
-        env = pursuit_evasion_v0.parallel_env(**kwargs)
-        made.append(env)
-        return env
-
-    yield make
-    for env in made:
-        env.close()
-
-
-def test_runner_next_to_the_target_reaches_it(make_env):
-    env = make_env(n_chasers=1, scenario=placed([0, 0.6, 1], [0, 0, 1], [[-2, -2, 2]]))
+def test_runner_next_to_the_target_reaches_it(make_game):
+    env = make_game(n_chasers=1, scenario=placed([0, 0.6, 1], [0, 0, 1], [[-2, -2, 2]]))
     env.reset(seed=0)
     rewards, terms, _, infos, _ = run(env, lambda a: np.array([0, 1, 0, 0]) if a == "runner" else np.zeros(4))
     assert infos["runner"]["outcome"] == infos["chaser_0"]["outcome"] == "reached"
@@ -56,8 +42,8 @@ def test_runner_next_to_the_target_reaches_it(make_env):
     assert rewards["chaser_0"] == pytest.approx(-10)
 
 
-def test_chaser_flown_into_the_runner_captures(make_env):
-    env = make_env(n_chasers=2, scenario=placed([2, 2, 2], [0, 0, 1], [[0.8, 0, 1], [-2, -2, 2]]))
+def test_chaser_flown_into_the_runner_captures(make_game):
+    env = make_game(n_chasers=2, scenario=placed([2, 2, 2], [0, 0, 1], [[0.8, 0, 1], [-2, -2, 2]]))
     env.reset(seed=0)
     rewards, _, _, infos, _ = run(env, lambda a: np.array([-1, 0, 0, 0]) if a == "chaser_0" else np.zeros(4))
     assert infos["runner"]["outcome"] == "captured"
@@ -65,16 +51,16 @@ def test_chaser_flown_into_the_runner_captures(make_env):
     assert rewards["chaser_0"] == rewards["chaser_1"] == pytest.approx(-10 + 1000)
 
 
-def test_runner_into_a_wall_crashes_and_the_chasers_win(make_env):
-    env = make_env(n_chasers=1, scenario=placed([-2, -2, 2], [2.0, 0, 1], [[-2, 2, 2]]))
+def test_runner_into_a_wall_crashes_and_the_chasers_win(make_game):
+    env = make_game(n_chasers=1, scenario=placed([-2, -2, 2], [2.0, 0, 1], [[-2, 2, 2]]))
     env.reset(seed=0)
     rewards, _, _, infos, _ = run(env, lambda a: np.array([1, 0, 0, 0]) if a == "runner" else np.zeros(4))
     assert infos["runner"]["outcome"] == "runner_crash"
     assert rewards["runner"] == pytest.approx(-1010) and rewards["chaser_0"] == pytest.approx(990)
 
 
-def test_idle_episode_times_out_with_the_distance_term(make_env):
-    env = make_env(n_chasers=1, max_steps=1000, scenario=placed([0, 2, 1], [0, -1, 1], [[2, 0, 2]]))
+def test_idle_episode_times_out_with_the_distance_term(make_game):
+    env = make_game(n_chasers=1, max_steps=1000, scenario=placed([0, 2, 1], [0, -1, 1], [[2, 0, 2]]))
     env.reset(seed=0)
     rewards, terms, truncs, infos, totals = run(env, lambda a: np.zeros(4))
     assert infos["runner"]["outcome"] == "timeout" and all(truncs.values()) and not any(terms.values())
@@ -83,8 +69,8 @@ def test_idle_episode_times_out_with_the_distance_term(make_env):
     assert totals["chaser_0"] == pytest.approx(-10000)
 
 
-def test_chaser_into_a_wall_pays_and_leaves_the_game(make_env):
-    env = make_env(n_chasers=2, scenario=placed([-2, -2, 2], [0, 0, 1], [[2.0, 1.5, 1], [-2, 2, 2]]))
+def test_chaser_into_a_wall_pays_and_leaves_the_game(make_game):
+    env = make_game(n_chasers=2, scenario=placed([-2, -2, 2], [0, 0, 1], [[2.0, 1.5, 1], [-2, 2, 2]]))
     env.reset(seed=0)
     for _ in range(200):
         _, rewards, terms, _, _ = env.step({a: np.array([1, 0, 0, 0]) if a == "chaser_0" else np.zeros(4)
@@ -99,8 +85,8 @@ def test_chaser_into_a_wall_pays_and_leaves_the_game(make_env):
     assert np.all(env.sim.state.rpm[1] < 100)  # motors cut
 
 
-def test_too_close_penalty_is_paid_once_per_approach(make_env):
-    env = make_env(n_chasers=2, scenario=placed([-2, -2, 2], [2, 2, 1], [[0, 0, 1], [0.6, 0, 1]]))
+def test_too_close_penalty_is_paid_once_per_approach(make_game):
+    env = make_game(n_chasers=2, scenario=placed([-2, -2, 2], [2, 2, 1], [[0, 0, 1], [0.6, 0, 1]]))
     env.reset(seed=0)
     paid = []
     for k in range(48):
@@ -114,8 +100,8 @@ def test_too_close_penalty_is_paid_once_per_approach(make_env):
     assert paid[-1] == pytest.approx(-10)
 
 
-def test_observations_match_true_positions(make_env):
-    env = make_env(n_chasers=2)
+def test_observations_match_true_positions(make_game):
+    env = make_game(n_chasers=2)
     obs, infos = env.reset(seed=3)
     for _ in range(5):
         obs, _, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
@@ -128,8 +114,8 @@ def test_observations_match_true_positions(make_env):
     assert env.observation_space("runner").shape == (9,) and env.observation_space("chaser_0").shape == (6,)
 
 
-def test_yaw_frame_history_and_velocity_options(make_env):
-    env = make_env(n_chasers=1, frame="yaw", velocities=True, history=3,
+def test_yaw_frame_history_and_velocity_options(make_game):
+    env = make_game(n_chasers=1, frame="yaw", velocities=True, history=3,
                    scenario=placed([0, 2, 1], [0, 0, 1], [[2, 0, 1]], yaws=[np.pi / 2, 0.0]))
     obs, _ = env.reset(seed=0)
     assert obs["runner"].shape == (3 * 9,)
@@ -205,8 +191,8 @@ def test_paper_test_geometry_is_inside_the_room():
     assert cfg.arena.contains(spawn.target, 0.1) and cfg.arena.contains(spawn.runner, 0.1)
 
 
-def test_bad_actions_name_the_agent_and_change_nothing(make_env):
-    env = make_env(n_chasers=2)
+def test_bad_actions_name_the_agent_and_change_nothing(make_game):
+    env = make_game(n_chasers=2)
     env.reset(seed=0)
     good = {a: np.zeros(4, dtype=np.float32) for a in env.agents}
     for actions, error, match in (

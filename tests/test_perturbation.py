@@ -12,20 +12,6 @@ from pb_pursuit.wrappers import domain_randomization, latency_injection
 NOMINAL = TelloParams.from_urdf()
 
 
-@pytest.fixture
-def make_game():
-    made = []
-
-    def make(**kwargs):
-        env = pursuit_evasion_v0.parallel_env(**kwargs)
-        made.append(env)
-        return env
-
-    yield make
-    for env in made:
-        env.close()
-
-
 def _hover_rpm(env, steps=48):
     idle = {agent: np.zeros(4, dtype=np.float32) for agent in env.agents}
     for _ in range(steps):
