@@ -319,12 +319,13 @@ def main(argv=None) -> int:
     import argparse
     from collections import Counter
 
+    from rich.console import Console
     from rich.progress import Progress
 
     from pb_pursuit.atomic_write import write_json
-    from pb_pursuit.cli import console
     from pb_pursuit.tables import results_table
 
+    console = Console()
     parser = argparse.ArgumentParser(prog="python -m pb_pursuit.ams_drl_released", description=main.__doc__)
     parser.add_argument("--role", default="runner", choices=sorted(TRIALS))
     parser.add_argument("--episodes", type=int, default=10, help="seeded episodes per convention")
