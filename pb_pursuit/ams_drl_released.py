@@ -235,6 +235,28 @@ class _Parked:
         return np.zeros((len(obs_batch), self.act_dim), np.float32)
 
 
+def _episodes(env, runner, episodes: int, seed: int, measure, progress=None) -> list:
+    """Fly ``episodes`` seeded episodes (seeds seed, seed + 1, ...) of a Runner-v0 ``env`` with ``runner``
+    flying the runner, then close ``env``. Per episode: the outcome and the list of ``measure(game)``, taken
+    after the reset and after every step."""
+    game = env.unwrapped.game
+    results = []
+    try:
+        for k in range(episodes):
+            obs, _ = env.reset(seed=seed + k)
+            seen, done = [measure(game)], False
+            while not done:
+                obs, _, term, trunc, info = env.step(runner.act(obs[None])[0])
+                seen.append(measure(game))
+                done = term or trunc
+            results.append((info["outcome"], seen))
+            if progress:
+                progress()
+    finally:
+        env.close()
+    return results
+
+
 def runner_trial(axes=DEFAULT_AXES, episodes: int = 5, seed: int = 0, deterministic: bool = False,
                  progress=None, **game_config) -> dict:
     """The released runner under ``axes`` against two parked chasers on ``episodes`` seeded random spawns
@@ -245,22 +267,12 @@ def runner_trial(axes=DEFAULT_AXES, episodes: int = 5, seed: int = 0, determinis
     runner = ReleasedPolicy(find_released("runner"), role="runner", act_dim=act_dim, seed=seed, axes=axes,
                             deterministic=deterministic)
     env = gym.make("pb_pursuit/Runner-v0", chaser_policy=_Parked(act_dim), n_chasers=2, frame="yaw", **game_config)
-    outcomes, start, final = [], [], []
-    for k in range(episodes):
-        obs, info = env.reset(seed=seed + k)
-        start.append(np.linalg.norm(info["target"] - info["pos"]))
-        done = False
-        while not done:
-            obs, _, term, trunc, info = env.step(runner.act(obs[None])[0])
-            done = term or trunc
-        outcomes.append(info["outcome"])
-        final.append(np.linalg.norm(info["target"] - info["pos"]))
-        if progress:
-            progress()
-    env.close()
+    results = _episodes(env, runner, episodes, seed, lambda game: np.linalg.norm(game.target - game.sim.positions[0]),
+                        progress)
+    outcomes = [outcome for outcome, _ in results]
     return {"axes": runner.axes, "reached": outcomes.count("reached") / episodes,
-            "start distance [m]": float(np.mean(start)), "final distance [m]": float(np.mean(final)),
-            "outcomes": outcomes}
+            "start distance [m]": float(np.mean([seen[0] for _, seen in results])),
+            "final distance [m]": float(np.mean([seen[-1] for _, seen in results])), "outcomes": outcomes}
 
 
 def chaser_trial(axes=DEFAULT_AXES, episodes: int = 5, seed: int = 0, deterministic: bool = False,
@@ -277,26 +289,16 @@ def chaser_trial(axes=DEFAULT_AXES, episodes: int = 5, seed: int = 0, determinis
                              deterministic=deterministic)
     env = gym.make("pb_pursuit/Runner-v0", chaser_policy=chasers, n_chasers=2, frame="yaw",
                    runner_vmax=runner_vmax, **game_config)
-    runner = StraightRunner("runner", 2, act_dim=act_dim)
-    game = env.unwrapped.game
-    outcomes, start, closest = [], [], []
-    for k in range(episodes):
-        obs, _ = env.reset(seed=seed + k)
-        nearest = np.linalg.norm(game.state.pos[1:] - game.state.pos[0], axis=1).min()
-        start.append(nearest)
-        done = False
-        while not done:
-            obs, _, term, trunc, info = env.step(runner.act(obs[None])[0])
-            nearest = min(nearest, np.linalg.norm(game.state.pos[1:] - game.state.pos[0], axis=1).min())
-            done = term or trunc
-        outcomes.append(info["outcome"])
-        closest.append(nearest)
-        if progress:
-            progress()
-    env.close()
+
+    def gap(game):
+        pos = game.sim.positions
+        return np.linalg.norm(pos[1:] - pos[0], axis=1).min()
+
+    results = _episodes(env, StraightRunner("runner", 2, act_dim=act_dim), episodes, seed, gap, progress)
+    outcomes = [outcome for outcome, _ in results]
     return {"axes": chasers.axes, "captured": outcomes.count("captured") / episodes,
-            "start gap [m]": float(np.mean(start)), "closest gap [m]": float(np.mean(closest)),
-            "outcomes": outcomes}
+            "start gap [m]": float(np.mean([seen[0] for _, seen in results])),
+            "closest gap [m]": float(np.mean([min(seen) for _, seen in results])), "outcomes": outcomes}
 
 
 TRIALS = {"runner": runner_trial, "chaser": chaser_trial}
