@@ -225,12 +225,6 @@ def _write_frames(head, tail, pos, vel, target, yaws, rotate, out):
             out[i, 3 * k + 2] = points[head[i, k], 2] - points[tail[i, k], 2]
 
 
-def observation_frames(config: GameConfig, target, pos, vel, yaws) -> np.ndarray:
-    """One observation frame per drone (runner first), each padded to the longest width: `ObservationLayout`
-    for a single call (code that observes every step keeps a layout)."""
-    return ObservationLayout(config).frames(target, pos, vel, yaws)
-
-
 # ------------------------------------------------------------------------------------------ rules
 @dataclasses.dataclass
 class StepResult:

@@ -84,10 +84,6 @@ class Latency:
         values.update(spec)
         return cls(**values)
 
-    @property
-    def active(self) -> bool:
-        return self != Latency()
-
     def sample_delays(self, rng: np.random.Generator, n: int, pyb_hz: int) -> np.ndarray:
         """Per-drone command delays for one episode, in physics substeps."""
         seconds = self.action_delay + rng.uniform(-self.action_jitter, self.action_jitter, size=n)

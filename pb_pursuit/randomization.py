@@ -191,9 +191,9 @@ class Randomization:
                     changes[k][field] = base * value if law.relative else value
                     reported[k][field] = changes[k][field]
         bias = rng.normal(size=(n, 3)) * sensor["obs_bias"][:, None]
-        for k in range(n):
-            reported[k].update({f"obs_bias_{axis}": float(bias[k, j]) for j, axis in enumerate("xyz")}
-                               if "obs_bias" in self.names else {})
+        if "obs_bias" in self.names:
+            for k in range(n):
+                reported[k].update({f"obs_bias_{axis}": float(bias[k, j]) for j, axis in enumerate("xyz")})
         params = [prm.replace(**change) if change else prm for prm, change in zip(nominal, changes)]
         return Draw(params=params, reported=reported, obs_noise=sensor["obs_noise"], obs_bias=bias,
                     gust=sensor["gust"])

@@ -34,7 +34,7 @@ class PerturbedEnv(gymnasium.Wrapper):
 
     def __init__(self, env, settings: dict):
         super().__init__(env)
-        _configure([_game(env.unwrapped)], settings)
+        _game(env.unwrapped).set_perturbations(**settings)  # builds the new settings first: a bad spec changes nothing
 
 
 class PerturbedParallelEnv(BaseParallelWrapper):
@@ -42,7 +42,7 @@ class PerturbedParallelEnv(BaseParallelWrapper):
 
     def __init__(self, env, settings: dict):
         super().__init__(env)
-        _configure([_game(env.unwrapped)], settings)
+        _game(env.unwrapped).set_perturbations(**settings)
 
 
 def _wrap(env, settings):
@@ -51,7 +51,7 @@ def _wrap(env, settings):
     if hasattr(env, "env_method") and hasattr(env, "step_wait"):  # a stable-baselines3 VecEnv
         from pb_pursuit.chaser_vec_env import PerturbedVecEnv
 
-        _check(settings)
+        _check(settings)  # in this process: a ValueError, not a worker's RuntimeError
         return PerturbedVecEnv(env, settings)
     if isinstance(getattr(env, "unwrapped", None), PursuitEvasionEnv):
         return PerturbedParallelEnv(env, settings)
@@ -67,7 +67,7 @@ def _game(env) -> PursuitEvasionEnv:
 
 
 def _check(settings):
-    """Build the settings once, so that a bad spec fails here and no arena is half-configured."""
+    """Build the settings once, so that a bad spec fails here, before any arena is configured."""
     from pb_pursuit.latency import Latency
     from pb_pursuit.randomization import Randomization
 
@@ -75,9 +75,3 @@ def _check(settings):
         Randomization.from_spec(settings["randomization"])
     if "latency" in settings:
         Latency.from_spec(settings["latency"])
-
-
-def _configure(games, settings):
-    _check(settings)
-    for game in games:
-        game.set_perturbations(**settings)

@@ -33,7 +33,8 @@ def test_entries_are_the_chasers_of_each_arena(make_venv):
     # Entry a*N + i is chaser i of arena a: its observation is that chaser's, from the arena's true positions.
     for a in range(2):
         pos, target = venv.get_attr("state", indices=[3 * a])[0].pos, venv.get_attr("target", indices=[3 * a])[0]
-        frames = game.observation_frames(game.GameConfig(n_chasers=3), target, pos, np.zeros_like(pos), np.zeros(4))
+        layout = game.ObservationLayout(game.GameConfig(n_chasers=3))
+        frames = layout.frames(target, pos, np.zeros_like(pos), np.zeros(4))
         np.testing.assert_allclose(obs[3 * a:3 * a + 3], frames[1:, :9], atol=1e-5)
 
 
@@ -52,7 +53,7 @@ def test_rewards_and_the_runner_match_the_game(make_venv):
         for _ in range(40):
             actions = rng.uniform(-1, 1, size=(2, 4)).astype(np.float32)
             state = reference.state
-            frames = game.observation_frames(cfg, reference.target, state.pos, state.vel, state.rpy[:, 2])
+            frames = game.ObservationLayout(cfg).frames(reference.target, state.pos, state.vel, state.rpy[:, 2])
             ref_actions = {"runner": runner.act(frames[:1, :9])[0], "chaser_0": actions[0], "chaser_1": actions[1]}
             obs, rewards, dones, infos = venv.step(actions)
             ref_obs, ref_rewards, *_ = reference.step(ref_actions)

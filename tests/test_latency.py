@@ -52,9 +52,9 @@ def test_the_delay_is_quantised_to_substeps_with_jitter_per_drone():
 
 
 def test_presets_and_specs():
-    assert not Latency.from_spec(None).active and not Latency.from_spec("none").active
+    assert Latency.from_spec(None) == Latency.from_spec("none") == Latency()
     tello = Latency.from_spec("tello")
-    assert tello.active and 0 < tello.action_delay < 0.2 and 0 < tello.drop_prob < 0.1
+    assert 0 < tello.action_delay < 0.2 and 0 < tello.drop_prob < 0.1
     assert Latency.from_spec({"preset": "tello", "drop_prob": 0.0}).action_delay == tello.action_delay
 
 

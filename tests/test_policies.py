@@ -190,7 +190,7 @@ def test_released_runner_observation_layout():
     p_r, p_g, p_c1, p_c2 = np.array([0.5, -1.0, 1.2]), np.array([2.0, 1.0, 0.3]), np.array([-1.0, 0.0, 2.0]), \
         np.array([1.0, -2.0, 0.8])
     cfg = game.GameConfig(n_chasers=2, frame="yaw")
-    frames = game.observation_frames(cfg, p_g, np.array([p_r, p_c1, p_c2]), np.zeros((3, 3)), np.zeros(3))
+    frames = game.ObservationLayout(cfg).frames(p_g, np.array([p_r, p_c1, p_c2]), np.zeros((3, 3)), np.zeros(3))
     runner_obs = frames[0, :cfg.frame_width("runner")]
     plain = policies.load(RUNNER_ONNX, role="runner", axes="+x+y+z")
     expected = np.concatenate([p_r - p_g, p_r - p_c1, p_r - p_c2])
@@ -205,7 +205,8 @@ def test_released_runner_observation_layout():
 def test_released_chaser_observation_layout():
     p_r, p_c1, p_c2 = np.array([0.0, 0.0, 1.0]), np.array([1.0, 2.0, 1.5]), np.array([-1.0, 2.5, 0.5])
     cfg = game.GameConfig(n_chasers=2, frame="yaw")
-    frames = game.observation_frames(cfg, np.zeros(3), np.array([p_r, p_c1, p_c2]), np.zeros((3, 3)), np.zeros(3))
+    frames = game.ObservationLayout(cfg).frames(np.zeros(3), np.array([p_r, p_c1, p_c2]), np.zeros((3, 3)),
+                                                np.zeros(3))
     width = cfg.frame_width("chaser")
     chaser = policies.load(CHASER_ONNX, role="chaser", axes="+x+y+z")
     released = chaser.released_observations(frames[1:, :width])
