@@ -79,7 +79,7 @@ class ArenaBatch:
             for i, agent in enumerate(self.chasers):
                 if agent in env.agents:
                     step_actions[agent] = actions[a, i]
-            obs, rew, terms, truncs, step_infos = env.step(step_actions)
+            obs, rew, terms, _, step_infos = env.step(step_actions)
             ended = not env.agents
             for i, agent in enumerate(self.chasers):
                 info = infos[a][i]

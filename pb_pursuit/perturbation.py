@@ -35,7 +35,8 @@ class Perturbations:
         self._linked = latency.action_delay > 0 or latency.drop_prob > 0
         self._stale = StaleObservations(latency.obs_delay, ctrl_hz) if latency.obs_delay > 0 else None
         self.keeps_history = self._stale is not None  # after_step needs the state each control step
-        self.corrupts_observations = self._stale is not None  # and, once drawn, noise or bias
+        self._noisy = False  # this episode's draw has sensor noise or bias
+        self.corrupts_observations = self.keeps_history
 
     @property
     def action_repeat(self) -> int:
@@ -51,7 +52,8 @@ class Perturbations:
             sim.set_params(draw.params)
             self.reported = draw.reported
             self._noise, self._bias, self._gust_std = draw.obs_noise, draw.obs_bias, draw.gust
-            self.corrupts_observations = self._stale is not None or bool(self._noise.any() or self._bias.any())
+            self._noisy = bool(self._noise.any() or self._bias.any())
+            self.corrupts_observations = self.keeps_history or self._noisy
         elif sim.params != self.nominal:  # the env was randomised before
             sim.set_params(self.nominal)
         if self._linked:
@@ -67,7 +69,7 @@ class Perturbations:
         """The episode's first state: the first gust force goes on, the observation history starts."""
         if self.gusty:
             sim.set_disturbance(self._gust)
-        if self._stale is not None:
+        if self.keeps_history:
             self._stale.reset(state.t, state.pos, state.vel, state.rpy[:, 2])
 
     def advance_gusts(self, sim) -> None:
@@ -86,10 +88,10 @@ class Perturbations:
 
     def observe(self, state):
         """(pos, vel, yaw) as the agents perceive them: ``obs_delay`` late, biased and noisy."""
-        if self._stale is not None:
+        if self.keeps_history:
             pos, vel, yaw = self._stale.observe()
         else:
             pos, vel, yaw = state.pos, state.vel, state.rpy[:, 2]
-        if self._noise.any() or self._bias.any():
+        if self._noisy:
             pos = pos + self._bias + self._noise[:, None] * self.rng.normal(size=pos.shape)
         return pos, vel, yaw
