@@ -50,7 +50,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pb_pursuit.policy_files import ACT_DIMS, ROLES, onnx_session
+from pb_pursuit.game import ACT_DIMS, ROLES
+from pb_pursuit.policy_files import onnx_session
 
 ML_AGENTS_INPUT, ML_AGENTS_OUTPUT = "obs_0", "continuous_actions"
 NOISE_INPUT = "noise"
@@ -258,19 +259,25 @@ def _episodes(env, runner, episodes: int, seed: int, measure, progress=None) -> 
 
 
 def runner_trial(axes=DEFAULT_AXES, episodes: int = 5, seed: int = 0, deterministic: bool = False,
-                 progress=None, **game_config) -> dict:
-    """The released runner under ``axes`` against two parked chasers on ``episodes`` seeded random spawns
-    of pb_pursuit/Runner-v0: how often it reaches the target and how far from it it ends."""
+                 chasers="parked", progress=None, **game_config) -> dict:
+    """The released runner under ``axes`` against two chasers on ``episodes`` seeded random spawns of
+    pb_pursuit/Runner-v0 (seeds seed, seed + 1, ...): how often it reaches the target and how far from it it
+    ends. ``chasers``: "parked" (hovering where they spawned) or a `pb_pursuit.policies.load` spec for the
+    chaser role (a built-in, or a file such as the released chaser)."""
     import gymnasium as gym
+
+    from pb_pursuit import policies
 
     act_dim = game_config.setdefault("action_dim", 3)
     runner = ReleasedPolicy(find_released("runner"), role="runner", act_dim=act_dim, seed=seed, axes=axes,
                             deterministic=deterministic)
-    env = gym.make("pb_pursuit/Runner-v0", chaser_policy=_Parked(act_dim), n_chasers=2, frame="yaw", **game_config)
+    opponents = _Parked(act_dim) if chasers == "parked" else policies.load(chasers, role="chaser", n_chasers=2,
+                                                                             act_dim=act_dim, seed=seed)
+    env = gym.make("pb_pursuit/Runner-v0", chaser_policy=opponents, n_chasers=2, frame="yaw", **game_config)
     results = _episodes(env, runner, episodes, seed, lambda game: np.linalg.norm(game.target - game.sim.positions[0]),
                         progress)
     outcomes = [outcome for outcome, _ in results]
-    return {"axes": runner.axes, "reached": outcomes.count("reached") / episodes,
+    return {"axes": runner.axes, "chasers": str(chasers), "reached": outcomes.count("reached") / episodes,
             "start distance [m]": float(np.mean([seen[0] for _, seen in results])),
             "final distance [m]": float(np.mean([seen[-1] for _, seen in results])), "outcomes": outcomes}
 
@@ -335,7 +342,8 @@ def main(argv=None) -> int:
     parser.add_argument("--json", metavar="PATH", help="also write the rows as JSON")
     args = parser.parse_args(argv)
     with Progress(console=console, transient=True) as bar:
-        task = bar.add_task(f"released {args.role}, 48 axis conventions", total=48 * args.episodes)
+        task = bar.add_task(f"released {args.role}, {len(ALL_AXES)} axis conventions",
+                            total=len(ALL_AXES) * args.episodes)
         rows = sweep(args.role, episodes=args.episodes, seed=args.seed, progress=lambda: bar.advance(task))
     table_rows = [{**{k: v for k, v in r.items() if k != "outcomes"},
                    "outcomes": ", ".join(f"{o} {n}" for o, n in Counter(r["outcomes"]).most_common())} for r in rows]

@@ -29,6 +29,9 @@ from pb_pursuit.arena import ArenaConfig
 from pb_pursuit.kernel import PHYSICS_FLAGS
 
 OUTCOMES = ("reached", "captured", "runner_crash", "timeout")
+ROLES = ("runner", "chaser")
+FRAMES = ("world", "yaw")  # observations in the world frame, or each drone's own yaw frame
+ACT_DIMS = (3, 4)  # [vx, vy, vz] or [vx, vy, vz, yaw_rate]
 OBSTACLES = ("wall", "floor", "ceiling")
 
 
@@ -75,11 +78,11 @@ class GameConfig:
                 raise ValueError(f"{name} must be > 0, got {value!r}")
         if self.runner_vmax is not None and not (np.isfinite(self.runner_vmax) and self.runner_vmax > 0):
             raise ValueError(f"runner_vmax must be > 0 (or None: same as vmax), got {self.runner_vmax!r}")
-        if self.action_dim not in (3, 4):
+        if self.action_dim not in ACT_DIMS:
             raise ValueError(f"action_dim must be 3 (no yaw) or 4, got {self.action_dim!r}")
         if not isinstance(self.max_steps, (int, np.integer)) or self.max_steps < 1:
             raise ValueError(f"max_steps must be an integer >= 1, got {self.max_steps!r}")
-        if self.frame not in ("world", "yaw"):
+        if self.frame not in FRAMES:
             raise ValueError(f"frame must be 'world' or 'yaw', got {self.frame!r}")
         if not isinstance(self.history, (int, np.integer)) or self.history < 1:
             raise ValueError(f"history must be an integer >= 1, got {self.history!r}")
@@ -102,8 +105,14 @@ class GameConfig:
 
     def frame_width(self, role: str) -> int:
         """Length of one observation frame: relative positions (and, with ``velocities``, own velocity)."""
-        n_vectors = self.n_chasers + 1 if role == "runner" else self.n_chasers
-        return 3 * n_vectors + (3 if self.velocities else 0)
+        return frame_width(role, self.n_chasers, self.velocities)
+
+
+def frame_width(role: str, n_chasers: int, velocities: bool) -> int:
+    """Length of one observation frame of ``role``: 3 per relative vector (the runner sees the target and
+    every chaser, a chaser its teammates and the runner), +3 for the own velocity with ``velocities``."""
+    n_vectors = n_chasers + 1 if role == "runner" else n_chasers
+    return 3 * n_vectors + (3 if velocities else 0)
 
 
 # ------------------------------------------------------------------------------------------ spawning
@@ -181,7 +190,7 @@ class ObservationLayout:
     def __init__(self, config: GameConfig):
         n = config.n_drones
         self.config = config
-        self.width = 3 * (n + (1 if config.velocities else 0))
+        self.width = config.frame_width("runner")  # the longest frame; the others are padded to it
         target, zero, velocity = n, n + 1, n + 2
         self._head = np.full((n, self.width // 3), zero, dtype=np.int64)
         self._tail = np.full_like(self._head, zero)

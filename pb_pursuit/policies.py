@@ -23,6 +23,7 @@ import numpy as np
 
 from pb_pursuit import policy_files
 from pb_pursuit.ams_drl_released import ReleasedPolicy, is_ml_agents
+from pb_pursuit.game import ROLES
 
 
 class Policy:
@@ -95,7 +96,7 @@ class APFRunner(Policy):
 
 
 BUILT_IN = {"random": RandomPolicy, "pid": PIDChaser, "apf": APFRunner, "straight": StraightRunner}
-ROLES = {"pid": ("chaser",), "apf": ("runner",), "straight": ("runner",), "random": ("runner", "chaser")}
+BUILT_IN_ROLES = {"pid": ("chaser",), "apf": ("runner",), "straight": ("runner",), "random": ("runner", "chaser")}
 
 
 FILE_SUFFIXES = (".onnx", ".zip")
@@ -123,13 +124,13 @@ def load(spec, role: str, n_chasers: int = 2, act_dim: int = 4, vmax: float = 1.
     role a policy does not play, a contract mismatch or an option the kind does not take; FileNotFoundError
     for a missing file.
     """
-    if role not in ("runner", "chaser"):
-        raise ValueError(f"role must be 'runner' or 'chaser', got {role!r}")
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, got {role!r}")
     if isinstance(spec, str) and spec in BUILT_IN:
         if options:
             raise ValueError(f"built-in policy {spec!r} takes no options, got {sorted(options)}")
-        if role not in ROLES[spec]:
-            raise ValueError(f"policy {spec!r} plays {ROLES[spec]}, not {role!r}")
+        if role not in BUILT_IN_ROLES[spec]:
+            raise ValueError(f"policy {spec!r} plays {BUILT_IN_ROLES[spec]}, not {role!r}")
         return BUILT_IN[spec](role, n_chasers, act_dim=act_dim, vmax=vmax, seed=seed)
     if not isinstance(spec, (str, os.PathLike)) or Path(spec).suffix.lower() not in FILE_SUFFIXES:
         raise ValueError(f"unknown policy {spec!r}; built in: {sorted(BUILT_IN)}, or a path to a "

@@ -24,29 +24,22 @@ from __future__ import annotations
 
 import inspect
 import io
-import logging
 import warnings
 from pathlib import Path
 
 import numpy as np
 
 from pb_pursuit.atomic_write import atomic_path
+from pb_pursuit.game import ACT_DIMS, FRAMES, ROLES, frame_width
 
-log = logging.getLogger(__name__)
-
-ROLES = ("runner", "chaser")
-FRAMES = ("world", "yaw")
-ACT_DIMS = (3, 4)
 METADATA_PREFIX = "pb_pursuit."
 METADATA_KEYS = tuple(METADATA_PREFIX + k for k in ("role", "n_chasers", "act_dim", "frame", "velocities",
                                                     "history", "obs_dim"))
 
 
 def observation_width(role: str, n_chasers: int, velocities: bool, history: int) -> int:
-    """The game's observation width for ``role``: 3 per relative vector, +3 with ``velocities``, times
-    ``history``."""
-    n_vectors = n_chasers + 1 if role == "runner" else n_chasers
-    return history * (3 * n_vectors + (3 if velocities else 0))
+    """The game's observation width for ``role``: ``history`` frames (`pb_pursuit.game.frame_width`)."""
+    return history * frame_width(role, n_chasers, velocities)
 
 
 def check_contract(role, n_chasers, act_dim, frame, obs_dim, velocities=False, history=1) -> dict:

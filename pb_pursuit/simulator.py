@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import logging
 import os
 import sys
 
@@ -20,8 +19,6 @@ from pb_pursuit import controller, kernel
 from pb_pursuit.arena import ArenaConfig
 from pb_pursuit.assets import urdf_path
 from pb_pursuit.params import GRAVITY, TelloParams
-
-log = logging.getLogger(__name__)
 
 RUNNER_COLOR = (0.95, 0.95, 0.95, 1.0)
 CHASER_COLOR = (0.15, 0.35, 0.95, 1.0)
