@@ -117,4 +117,5 @@ def run_bench(drones=3, physics="full", pyb_hz=240, ctrl_hz=48, steps=3000, repe
     return {"drones": drones, "physics": physics, "pyb_hz": pyb_hz, "ctrl_hz": ctrl_hz,
             "floor_ctrl_steps_per_s": round(max(floor)), "simulator_ctrl_steps_per_s": round(max(sim)),
             "simulator_vs_floor": round(max(sim) / max(floor), 3), "env_steps_per_s": round(max(env)),
-            "env_vs_simulator": round(max(env) / max(sim), 3), "floor_script": str(script)}
+            "env_vs_simulator": round(max(env) / max(sim), 3), "env_vs_floor": round(max(env) / max(floor), 3),
+            "floor_script": str(script)}

@@ -15,6 +15,16 @@ from pb_pursuit.tables import results_table
 console = Console()
 
 
+# the Simulator's physics models (kernel.PHYSICS_FLAGS; written out so that --help needs no compiled kernel)
+PHYSICS = ("pyb", "drag", "downwash", "ground", "full")
+
+
+def _fail(exc: Exception) -> int:
+    """Report a refused command in red (as written, never as rich markup) and return exit status 2."""
+    console.print(f"[red]{escape(str(exc))}[/red]")
+    return 2
+
+
 def cmd_demo(args) -> int:
     from pb_pursuit import demo
 
@@ -40,8 +50,7 @@ def cmd_bench(args) -> int:
             result = run_bench(drones=args.drones, physics=args.physics, steps=args.steps, repeats=args.repeats,
                                floor_script=args.floor, progress=lambda: progress.advance(task))
         except FileNotFoundError as exc:
-            console.print(f"[red]{exc}[/red]")
-            return 2
+            return _fail(exc)
     console.print(results_table(f"{result['drones']} drones, physics={result['physics']}, "
                                 f"{result['pyb_hz']}/{result['ctrl_hz']} Hz (best of {args.repeats})", [
         {"what": "PyBullet floor", "control steps/s": result["floor_ctrl_steps_per_s"], "vs floor": 1.0,
@@ -49,7 +58,7 @@ def cmd_bench(args) -> int:
         {"what": "Simulator", "control steps/s": result["simulator_ctrl_steps_per_s"],
          "vs floor": result["simulator_vs_floor"], "vs Simulator": 1.0, "target": ">= 0.5 of the floor"},
         {"what": f"game env (1 runner, {result['drones'] - 1} chasers)", "control steps/s": result["env_steps_per_s"],
-         "vs floor": round(result["env_steps_per_s"] / result["floor_ctrl_steps_per_s"], 3),
+         "vs floor": result["env_vs_floor"],
          "vs Simulator": result["env_vs_simulator"], "target": ">= 0.8 of the Simulator"},
     ]))
     if args.json:
@@ -70,8 +79,7 @@ def cmd_view(args) -> int:
                                max_steps=args.max_steps, video=args.video, every=args.every, width=args.width,
                                height=args.height, progress=lambda: progress.advance(task))
         except (RuntimeError, ValueError, FileNotFoundError) as exc:
-            console.print(f"[red]{escape(str(exc))}[/red]")
-            return 2
+            return _fail(exc)
     row = {"outcome": result["outcome"], "steps": result["steps"], "simulated [s]": result["seconds"],
            "runner-target [m]": result["runner_target_distance"]}
     if args.video:
@@ -94,8 +102,7 @@ def cmd_calibrate(args) -> int:
             calibration = sysid.calibrate(flight, drone=args.drone, urdf=args.urdf, log_name=Path(args.log).name,
                                           smoothing_s=args.smoothing, progress=lambda: progress.advance(task))
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
-        console.print(f"[red]{escape(str(exc))}[/red]")
-        return 2
+        return _fail(exc)
     yaml_path = sysid.write_calibration(calibration, out / "tello.yaml")
     png = sysid.plot_calibration(calibration, out / "tello.png")
     rows = [{"axis": axis, "unit": sysid.UNITS[axis], "gain": fit["gain"], "tau [s]": fit["tau"],
@@ -123,13 +130,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = sub.add_parser("demo", help="fly three Tellos headless through a manoeuvre; table and PNG plot")
     demo.add_argument("--out", default="runs/demo", help="folder for trajectories.png (default runs/demo)")
-    demo.add_argument("--physics", default="full", choices=["pyb", "drag", "downwash", "ground", "full"])
+    demo.add_argument("--physics", default="full", choices=PHYSICS)
     demo.add_argument("--json", metavar="PATH", help="also write the table as JSON")
     demo.set_defaults(func=cmd_demo)
 
     bench = sub.add_parser("bench", help="Simulator control steps/s as a fraction of the PyBullet floor")
     bench.add_argument("--drones", type=int, default=3)
-    bench.add_argument("--physics", default="full", choices=["pyb", "drag", "downwash", "ground", "full"])
+    bench.add_argument("--physics", default="full", choices=PHYSICS)
     bench.add_argument("--steps", type=int, default=3000, help="control steps per measurement")
     bench.add_argument("--repeats", type=int, default=3, help="alternating measurements; the best counts")
     bench.add_argument("--floor", metavar="PATH", help="pybullet_floor.py (default: ../shared/bench/)")
@@ -140,9 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--runner", default="apf", help="runner policy spec for pb_pursuit.policies.load (apf)")
     view.add_argument("--chasers", default="pid", help="chaser policy spec for pb_pursuit.policies.load (pid)")
     view.add_argument("--n-chasers", type=int, default=2)
-    view.add_argument("--scenario", default="random", choices=["random", "paper-test"])
+    view.add_argument("--scenario", default="random", choices=("random", "paper-test"))
     view.add_argument("--seed", type=int, default=0)
-    view.add_argument("--physics", default="full", choices=["pyb", "drag", "downwash", "ground", "full"])
+    view.add_argument("--physics", default="full", choices=PHYSICS)
     view.add_argument("--max-steps", type=int, default=1000, help="episode length limit (control steps)")
     view.add_argument("--video", metavar="OUT.mp4", help="record to this MP4 headless instead of opening the GUI")
     view.add_argument("--every", type=int, default=1, help="record every k-th step (the video plays at real speed)")

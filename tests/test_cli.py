@@ -23,16 +23,34 @@ def test_demo_writes_plot_and_table(tmp_path, capsys):
 
 
 @pytest.mark.skipif(not FLOOR.is_file(), reason="needs ../shared/bench/pybullet_floor.py")
-def test_bench_reports_floor_simulator_and_their_ratio(tmp_path):
+def test_bench_reports_floor_simulator_and_their_ratio(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    assert main(["bench", "--steps", "200", "--repeats", "1", "--floor", str(FLOOR), "--json", str(out)]) == 0
+    assert main(["bench", "--drones", "2", "--physics", "drag", "--steps", "200", "--repeats", "1",
+                 "--floor", str(FLOOR), "--json", str(out)]) == 0
     result = json.loads(out.read_text())
-    assert result["floor_ctrl_steps_per_s"] > 0 and result["simulator_ctrl_steps_per_s"] > 0
-    ratio = result["simulator_ctrl_steps_per_s"] / result["floor_ctrl_steps_per_s"]
-    assert result["simulator_vs_floor"] == pytest.approx(ratio, abs=2e-3)
-    assert result["env_steps_per_s"] > 0
-    assert result["env_vs_simulator"] == pytest.approx(result["env_steps_per_s"] / result["simulator_ctrl_steps_per_s"],
-                                                       abs=2e-3)
+    # the run is the one asked for, against the floor script given
+    assert (result["drones"], result["physics"], result["pyb_hz"], result["ctrl_hz"]) == (2, "drag", 240, 48)
+    assert result["floor_script"] == str(FLOOR)
+    # every rate is a measurement, and the table shows the JSON's figures
+    rates = [result[k] for k in ("floor_ctrl_steps_per_s", "simulator_ctrl_steps_per_s", "env_steps_per_s")]
+    assert all(rate > 0 for rate in rates)
+    assert result["simulator_vs_floor"] == pytest.approx(rates[1] / rates[0], abs=2e-3)
+    assert result["env_vs_simulator"] == pytest.approx(rates[2] / rates[1], abs=2e-3)
+    printed = capsys.readouterr().out
+    for figure in rates + [f"{result['simulator_vs_floor']:.3f}", f"{result['env_vs_simulator']:.3f}",
+                           f"{result['env_vs_floor']:.3f}"]:
+        assert str(figure) in printed
+    assert "2 drones, physics=drag" in printed
+
+
+def test_the_command_line_offers_what_the_library_accepts():
+    from pb_pursuit import cli, game, kernel
+
+    assert sorted(cli.PHYSICS) == sorted(kernel.PHYSICS_FLAGS)
+    parser = cli.build_parser()
+    view = parser._subparsers._group_actions[0].choices["view"]
+    scenario = next(a for a in view._actions if a.dest == "scenario")
+    assert sorted(scenario.choices) == sorted(game.SCENARIOS)
 
 
 def test_bench_with_a_missing_floor_script_names_it(tmp_path, capsys):
