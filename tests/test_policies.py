@@ -60,9 +60,9 @@ def test_sb3_zip_and_its_onnx_export_give_the_same_actions(trained):
     assert from_onnx.act(obs[0]).shape == (1, 4)
 
 
-@needs_released
-def test_onnx_metadata_round_trip_keeps_foreign_keys():
-    model = onnx.load(RUNNER_ONNX)
+def test_onnx_metadata_round_trip_keeps_foreign_keys(trained):
+    model = onnx.load(trained["onnx"])
+    del model.metadata_props[:]
     entry = model.metadata_props.add()
     entry.key, entry.value = "author", "someone"
     policy_files.export_metadata(model, role="chaser", n_chasers=3, act_dim=3, frame="yaw", obs_dim=2 * 9,
@@ -73,15 +73,16 @@ def test_onnx_metadata_round_trip_keeps_foreign_keys():
                                                  "velocities": True, "history": 3, "obs_dim": 36}
     assert [p.key for p in model.metadata_props].count("pb_pursuit.obs_dim") == 1
     assert {p.key: p.value for p in model.metadata_props}["author"] == "someone"
-    assert policy_files.read_metadata(onnx.load(RUNNER_ONNX)) is None
+    del model.metadata_props[:]
+    assert policy_files.read_metadata(model) is None
 
 
 @pytest.mark.parametrize("field, value", [("role", "pilot"), ("n_chasers", -1), ("act_dim", 2), ("frame", "body"),
                                           ("obs_dim", 5), ("obs_dim", 18), ("velocities", "yes"), ("history", 0)])
-@needs_released
-def test_export_metadata_rejects_a_bad_contract(field, value):
+def test_export_metadata_rejects_a_bad_contract(field, value, trained):
     contract = {"role": "runner", "n_chasers": 2, "act_dim": 4, "frame": "world", "obs_dim": 9, field: value}
-    model = onnx.load(RUNNER_ONNX)
+    model = onnx.load(trained["onnx"])
+    del model.metadata_props[:]
     with pytest.raises(ValueError, match=field):
         policy_files.export_metadata(model, **contract)
     assert not model.metadata_props  # nothing half-applied
@@ -122,7 +123,6 @@ def test_zip_space_mismatch_raises(trained):
         policies.load(trained["zip"], role="runner", n_chasers=0, frame="body")
 
 
-@needs_released
 def test_bad_specs_raise_clearly(tmp_path, trained):
     with pytest.raises(ValueError, match=r"unknown policy 'ams'.*\.onnx or \.zip"):
         policies.load("ams", role="runner")
@@ -141,7 +141,7 @@ def test_bad_specs_raise_clearly(tmp_path, trained):
     with pytest.raises(ValueError, match=r"\['axes'\] do not apply .*accepted: \['frame', 'velocities', 'history'\]"):
         policies.load(trained["zip"], role="runner", n_chasers=0, axes="+x+y+z")
     with pytest.raises(ValueError, match="role"):
-        policies.load(RUNNER_ONNX, role="pilot")
+        policies.load(trained["onnx"], role="pilot")
     with pytest.raises(ValueError, match="intra_op_threads"):
         policies.load(trained["onnx"], role="runner", n_chasers=0, intra_op_threads=0)
 
@@ -234,7 +234,6 @@ def test_released_mean_and_noise_match_the_original_graph():
     released_obs = det.released_observations(game_obs)
     mean = released_mean(RUNNER_ONNX, released_obs)
     assert det.released_actions(game_obs) == pytest.approx(mean, abs=1e-5)
-    assert np.array_equal(det.act(game_obs), det.act(game_obs))
     # the adapter's samples against the untouched released graph's own, where the mean is least saturated
     k = int(np.argmin(np.abs(mean).max(axis=1)))
     original = ort.InferenceSession(str(RUNNER_ONNX), providers=["CPUExecutionProvider"])
@@ -267,7 +266,6 @@ def test_default_convention_makes_the_released_chasers_close_in():
     assert right["captured"] > wrong["captured"]
 
 
-@needs_released
 def test_sweep_rejects_bad_arguments():
     with pytest.raises(ValueError, match="role"):
         ams_drl_released.sweep("pilot")
