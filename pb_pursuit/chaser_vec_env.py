@@ -30,8 +30,7 @@ import multiprocessing
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
-from pb_pursuit import policies
-from pb_pursuit.pilots import Pilot
+from pb_pursuit.pilots import Pilot, policy_for
 from pb_pursuit.pursuit_evasion_v0 import PursuitEvasionEnv
 
 
@@ -43,7 +42,7 @@ class ArenaBatch:
         try:
             for _ in range(n_arenas):
                 self.envs.append(PursuitEvasionEnv(n_chasers=n_chasers, scenario=scenario, **game_config))
-            self.runner_policy = runner_policy_for(runner_policy, self.envs[0].config)
+            self.runner_policy = policy_for(runner_policy, self.envs[0].config, "runner")
             # one pilot per arena: one shared policy, but each arena its own random stream
             self.runners = [Pilot(self.runner_policy, env, "runner") for env in self.envs]
         except Exception:
@@ -117,15 +116,6 @@ class ArenaBatch:
     def close(self):
         for env in self.envs:
             env.close()
-
-
-def runner_policy_for(spec, config):
-    """The runner's policy for arenas of ``config``: ``spec`` loaded with `pb_pursuit.policies.load`, or the
-    object itself."""
-    if not isinstance(spec, str):
-        return spec
-    return policies.load(spec, role="runner", n_chasers=config.n_chasers, act_dim=config.action_dim,
-                         vmax=float(config.speed_limits[0]))
 
 
 def _worker(remote, parent_remote, batch_args):
@@ -229,7 +219,7 @@ class ChaserVecEnv(VecEnv):
             raise ValueError(f"n_chasers must be an integer >= 1 for a chaser VecEnv, got {n_chasers!r}")
         probe = PursuitEvasionEnv(n_chasers=n_chasers, scenario=scenario, **game_config)  # validates settings
         try:
-            runner_policy_for(runner_policy, probe.config)  # ... and the runner's policy, before any worker
+            policy_for(runner_policy, probe.config, "runner")  # ... and the runner's policy, before any worker
             observation_space, action_space = probe.observation_space("chaser_0"), probe.action_space("chaser_0")
         finally:
             probe.close()

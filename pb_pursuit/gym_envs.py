@@ -12,8 +12,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from pb_pursuit import policies
-from pb_pursuit.pilots import Pilot
+from pb_pursuit.pilots import Pilot, policy_for
 from pb_pursuit.pursuit_evasion_v0 import RENDER_MODES, PursuitEvasionEnv
 
 
@@ -27,9 +26,7 @@ class RunnerEnv(gym.Env):
         self.metadata = dict(type(self).metadata, render_fps=self.game.metadata["render_fps"])
         cfg = self.game.config
         try:
-            if isinstance(chaser_policy, str):
-                chaser_policy = policies.load(chaser_policy, role="chaser", n_chasers=cfg.n_chasers,
-                                              act_dim=cfg.action_dim)
+            chaser_policy = policy_for(chaser_policy, cfg, "chaser")
             self._chasers = Pilot(chaser_policy, self.game, "chaser")
         except Exception:
             self.game.close()

@@ -12,7 +12,16 @@ import dataclasses
 
 import numpy as np
 
-from pb_pursuit import game
+from pb_pursuit import game, policies
+
+
+def policy_for(spec, config, role: str):
+    """The policy ``spec`` names for ``role`` in a game of ``config`` (`pb_pursuit.policies.load`, with that
+    game's chaser count, action width and the role's vmax), or ``spec`` itself if it is already a policy."""
+    if not isinstance(spec, str):
+        return spec
+    vmax = float(config.speed_limits[0]) if role == "runner" else config.vmax
+    return policies.load(spec, role=role, n_chasers=config.n_chasers, act_dim=config.action_dim, vmax=vmax)
 
 
 class Pilot:
@@ -32,9 +41,10 @@ class Pilot:
         self._frames = None  # (n, history, layout width), the policy's own observation history
         self._rows = {agent: k for k, agent in enumerate(env.possible_agents)}
 
-    def seed(self, seed: int) -> None:
-        """Seed this pilot's generator (its own stream: key [seed, 2], apart from the env's)."""
-        self.rng = np.random.default_rng([seed, 2])
+    def seed(self, seed: int, stream: int = 2) -> None:
+        """Seed this pilot's generator: key [seed, stream], apart from the env's spawns (key seed) and its
+        perturbations ([seed, 1]); two pilots of one env take different streams."""
+        self.rng = np.random.default_rng([seed, stream])
 
     def reset(self) -> None:
         """A new episode: the next observation starts a fresh history."""

@@ -80,7 +80,6 @@ class Simulator:
             raise ValueError(f"colors must hold one RGBA per drone ({self.n_drones}), got {len(colors)}")
         self.np_random = np.random.default_rng(seed)
 
-        self._param_rows = np.ascontiguousarray(np.stack([prm.as_row() for prm in self.params]))
         self._flags = kernel.PHYSICS_FLAGS[physics]
         n = self.n_drones
         self._state = np.zeros((n, kernel.STATE_WIDTH))
@@ -91,7 +90,6 @@ class Simulator:
         self._armed = np.ones(n, dtype=bool)
         self._ray_fraction = np.ones(n)
         self._wrench = np.zeros((n, 6))
-        self._ray_length = max(prm.ground_effect_height for prm in self.params)
         self._disturbance = np.zeros((n, 3))
         self._link = None
         self._substep_count = 0
@@ -102,6 +100,7 @@ class Simulator:
             raise RuntimeError("PyBullet could not connect (GUI mode needs a display)")
         try:
             self._build_world(colors)
+            self._apply_params(self.params)
         except Exception:
             p.disconnect(self._client)
             raise
@@ -137,12 +136,11 @@ class Simulator:
             p.setCollisionFilterGroupMask(body, -1, _STATIC_GROUP, _DRONE_GROUP, physicsClientId=c)
         tello = str(urdf_path("tello.urdf"))
         self.drone_ids = []
-        for i, prm in enumerate(self.params):
+        for i in range(self.n_drones):
             # Props are visual only: merging the fixed prop links keeps each drone a single rigid body.
             with _native_stdout_silenced():  # the merge reports each link on the C library's stdout
                 body = p.loadURDF(tello, (0.0, 0.0, 1.0), flags=p.URDF_MERGE_FIXED_LINKS, physicsClientId=c)
-            p.changeDynamics(body, -1, mass=prm.mass, localInertiaDiagonal=(prm.ixx, prm.iyy, prm.izz),
-                             linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+            p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
             p.setCollisionFilterGroupMask(body, -1, _DRONE_GROUP, _STATIC_GROUP | _DRONE_GROUP,
                                           physicsClientId=c)
             color = colors[i] if colors is not None else (RUNNER_COLOR if i == 0 else CHASER_COLOR)
@@ -198,7 +196,10 @@ class Simulator:
         """Give the drones new parameters: one TelloParams for all or a list with one per drone (a domain
         randomisation draw, a calibration). Mass and inertia go to PyBullet, everything else to the kernel,
         from the next step on; call it before `reset` so that the motors start at the new hover rpm."""
-        new = self._per_drone_params(params)
+        self._apply_params(self._per_drone_params(params))
+
+    def _apply_params(self, new: list) -> None:
+        """Mass and inertia to PyBullet, the kernel's parameter rows, the ground-effect ray length."""
         rows = np.ascontiguousarray(np.stack([prm.as_row() for prm in new]))
         for body, prm in zip(self.drone_ids, new):
             p.changeDynamics(body, -1, mass=prm.mass, localInertiaDiagonal=(prm.ixx, prm.iyy, prm.izz),

@@ -13,10 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pb_pursuit import policies
 from pb_pursuit.atomic_write import atomic_path
 from pb_pursuit.camera import Camera
-from pb_pursuit.pilots import Pilot
+from pb_pursuit.pilots import Pilot, policy_for
 from pb_pursuit.pursuit_evasion_v0 import PursuitEvasionEnv
 
 log = logging.getLogger(__name__)
@@ -38,11 +37,10 @@ def play(runner: str = "apf", chasers: str = "pid", n_chasers: int = 2, scenario
                             render_mode="human" if video is None else "rgb_array", camera=camera)
     try:
         cfg = env.config
-        runner_pilot = Pilot(policies.load(runner, role="runner", n_chasers=cfg.n_chasers, act_dim=cfg.action_dim,
-                                           vmax=float(cfg.speed_limits[0])), env, "runner")
-        chaser_pilot = Pilot(policies.load(chasers, role="chaser", n_chasers=cfg.n_chasers, act_dim=cfg.action_dim,
-                                           vmax=cfg.vmax), env, "chaser")
-        runner_pilot.rng, chaser_pilot.rng = np.random.default_rng([seed, 1]), np.random.default_rng([seed, 2])
+        runner_pilot = Pilot(policy_for(runner, cfg, "runner"), env, "runner")
+        chaser_pilot = Pilot(policy_for(chasers, cfg, "chaser"), env, "chaser")
+        runner_pilot.seed(seed, stream=3)
+        chaser_pilot.seed(seed)
         _, infos = env.reset(seed=seed)
         recorder = _Mp4(video, cfg.ctrl_hz / every, (width, height)) if video is not None else None
         with recorder or contextlib.nullcontext():
