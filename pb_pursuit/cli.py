@@ -117,10 +117,7 @@ def cmd_calibrate(args) -> int:
     console.print(f"calibration: {yaml_path} (on {calibration.urdf or 'the shipped tello.urdf'})")
     console.print(f"plot: {png}")
     if args.json:
-        write_json(args.json, {"params": calibration.params, "action_delay": calibration.action_delay,
-                                "dead_time": calibration.dead_time, "simulator_lag": calibration.simulator_lag,
-                                "fit": calibration.fit, "urdf": calibration.urdf, "yaml": str(yaml_path),
-                                "plot": str(png)})
+        write_json(args.json, {**calibration.to_dict(), "yaml": str(yaml_path), "plot": str(png)})
     return 0
 
 

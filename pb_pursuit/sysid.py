@@ -60,9 +60,6 @@ REPLAY_ITERATIONS = 5
 REPLAY_HZ = 240  # the replay changes commands at every physics substep, so their timing is kept to 4 ms
 REPLAY_ARENA = ArenaConfig(size=(60.0, 60.0, 30.0), target_position=(29.0, 29.0, 0.1))  # no walls in reach
 REPLAY_START = (0.0, 0.0, 15.0)
-_TOP_KEYS = {"log", "drone", "date", "urdf", "params", "action_delay", "dead_time", "simulator_lag", "fit"}
-_REQUIRED_KEYS = _TOP_KEYS - {"urdf"}  # YAMLs written before the URDF was recorded were laid on the shipped one
-_FIT_KEYS = {"gain", "tau", "dead_time", "r2", "rmse", "samples"}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -99,8 +96,8 @@ class AxisFit:
     fitted: np.ndarray = dataclasses.field(repr=False, compare=False)
 
     def summary(self) -> dict:
-        return {"gain": self.gain, "tau": self.tau, "dead_time": self.dead_time, "r2": self.r2, "rmse": self.rmse,
-                "samples": self.samples}
+        """The fit's numbers (every field but the fitted response), as the calibration YAML keeps them."""
+        return {name: getattr(self, name) for name in _FIT_FIELDS}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,6 +122,17 @@ class Calibration:
     response: Response | None = dataclasses.field(default=None, repr=False, compare=False)
     axis_fits: dict | None = dataclasses.field(default=None, repr=False, compare=False)
     replay: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
+
+    def to_dict(self) -> dict:
+        """What the calibration YAML holds: every field but the ones kept for the plot, as plain values."""
+        return _plain({name: getattr(self, name) for name in _CALIBRATION_FIELDS})
+
+
+_FIT_FIELDS = tuple(f.name for f in dataclasses.fields(AxisFit) if f.compare)
+_CALIBRATION_FIELDS = tuple(f.name for f in dataclasses.fields(Calibration) if f.compare)
+_TOP_KEYS = set(_CALIBRATION_FIELDS)
+_REQUIRED_KEYS = _TOP_KEYS - {"urdf"}  # YAMLs written before the URDF was recorded were laid on the shipped one
+_FIT_KEYS = set(_FIT_FIELDS)
 
 
 # ------------------------------------------------------------------------------------------------ measuring
@@ -374,13 +382,6 @@ def fly_commands(params: TelloParams, t, cmd, yaw0: float = 0.0) -> FlightLog:
 # ------------------------------------------------------------------------------------------------ files
 def write_calibration(calibration: Calibration, path: str | Path) -> Path:
     """Write the calibration YAML (a temporary name, then renamed)."""
-    data = {
-        "log": calibration.log, "drone": calibration.drone, "date": calibration.date, "urdf": calibration.urdf,
-        "params": calibration.params,
-        "action_delay": calibration.action_delay, "dead_time": calibration.dead_time,
-        "simulator_lag": calibration.simulator_lag,
-        "fit": calibration.fit,
-    }
     header = ("# pb-pursuit calibrate: a Tello's velocity response fitted from a flight log.\n"
               "# urdf: the URDF every parameter not in params comes from (null: the shipped tello.urdf).\n"
               "# params: TelloParams fields for the simulator (TelloParams.from_calibration). action_delay [s]: the\n"
@@ -388,7 +389,7 @@ def write_calibration(calibration: Calibration, path: str | Path) -> Path:
               "# of dead_time per axis, which is the log's dead time less the simulator's own lag (simulator_lag).\n"
               "# fit: the log's first-order-plus-dead-time fit per axis (gain, tau [s], dead_time [s], r2, rmse in\n"
               "# m/s or rad/s, samples).\n")
-    return write_text(path, header + yaml.safe_dump(_plain(data), sort_keys=False))
+    return write_text(path, header + yaml.safe_dump(calibration.to_dict(), sort_keys=False))
 
 
 def read_calibration(path: str | Path) -> Calibration:
