@@ -45,11 +45,11 @@ The default is the stochastic sample the flights used.
 from __future__ import annotations
 
 import itertools
-import os
 from pathlib import Path
 
 import numpy as np
 
+from pb_pursuit.assets import shared_candidates
 from pb_pursuit.game import ACT_DIMS, ROLES
 from pb_pursuit.policy_files import onnx_session
 
@@ -57,7 +57,7 @@ ML_AGENTS_INPUT, ML_AGENTS_OUTPUT = "obs_0", "continuous_actions"
 NOISE_INPUT = "noise"
 OBS_WIDTHS = {"runner": 9, "chaser": 7}
 RELEASED_DIR_ENV = "PB_PURSUIT_AMS_DRL_RELEASED"
-RELEASED_DIR = Path("shared") / "reference" / "ams-drl-released"
+RELEASED_DIR = Path("reference") / "ams-drl-released"  # inside shared/
 _AXIS_LETTERS = "xyz"
 ALL_AXES = tuple(
     "".join(("+" if s > 0 else "-") + _AXIS_LETTERS[i] for s, i in zip(signs, perm))
@@ -104,13 +104,10 @@ def axes_name(matrix) -> str:
 
 def find_released(role: str) -> Path:
     """The released ``runner.onnx`` or ``chaser.onnx``: in $PB_PURSUIT_AMS_DRL_RELEASED, else in
-    shared/reference/ams-drl-released beside the checkout or the working directory."""
+    shared/reference/ams-drl-released in or beside the checkout or the working directory."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, got {role!r}")
-    env_dir = os.environ.get(RELEASED_DIR_ENV)
-    candidates = [Path(env_dir)] if env_dir else []
-    candidates += [Path(__file__).resolve().parents[2] / RELEASED_DIR, Path.cwd().parent / RELEASED_DIR,
-                   Path.cwd() / RELEASED_DIR]
+    candidates = shared_candidates(RELEASED_DIR, RELEASED_DIR_ENV)
     for folder in candidates:
         if (folder / f"{role}.onnx").is_file():
             return folder / f"{role}.onnx"

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import subprocess
 import sys
 import time
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pb_pursuit.assets import shared_candidates
 from pb_pursuit.simulator import Simulator
 
 FLOOR_ENV = "PB_PURSUIT_FLOOR"
@@ -26,17 +26,15 @@ CHUNK = 250  # control steps per timed chunk of the Simulator / game comparison 
 
 def find_floor_script(explicit: str | None = None) -> Path:
     """The floor script: ``explicit`` (which must exist), else $PB_PURSUIT_FLOOR, else
-    shared/bench/pybullet_floor.py beside the checkout or the working directory."""
+    shared/bench/pybullet_floor.py in or beside the checkout or the working directory."""
     if explicit:
         if not Path(explicit).is_file():
             raise FileNotFoundError(f"floor script {explicit} does not exist")
         return Path(explicit)
-    candidates = [os.environ[FLOOR_ENV]] if os.environ.get(FLOOR_ENV) else []
-    for root in (Path(__file__).resolve().parents[1], Path.cwd()):
-        candidates += [root / "shared/bench/pybullet_floor.py", root.parent / "shared/bench/pybullet_floor.py"]
+    candidates = shared_candidates("bench/pybullet_floor.py", FLOOR_ENV)
     for candidate in candidates:
-        if Path(candidate).is_file():
-            return Path(candidate)
+        if candidate.is_file():
+            return candidate
     raise FileNotFoundError(f"pybullet_floor.py not found (looked at {', '.join(map(str, candidates))}); "
                             f"pass --floor PATH or set ${FLOOR_ENV}")
 

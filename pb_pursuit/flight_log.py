@@ -216,5 +216,5 @@ def _as_rc(value) -> np.ndarray:
         as_float = _as_float(rc, "rc")
         if not np.all(np.isfinite(as_float)) or np.any(as_float != np.round(as_float)):
             raise ValueError(f"rc must hold integer stick values in [-{RC_LIMIT}, {RC_LIMIT}], got {value!r}")
-        rc = as_float.astype(int)
+        return as_float.astype(int)
     return rc.astype(int)

@@ -320,7 +320,7 @@ class PursuitEvasionEnv(ParallelEnv):
             vel, yaws = self.state.vel, self.state.rpy[:, 2]
         else:
             vel, yaws = self.sim.velocities, None
-        return self._layout.frames(self.target, pos, vel, yaws if self._layout.rotates else None, out=out)
+        return self._layout.frames(self.target, pos, vel, yaws, out=out)
 
     def _observations(self, agents):
         flat = self._history.reshape(-1)[self._gather]  # a fresh array: later steps do not change it

@@ -1,12 +1,20 @@
 """The command line: the demo's table, PNG and JSON; the benchmark's figures (not timed)."""
 import json
-from pathlib import Path
 
 import pytest
 
+from pb_pursuit.bench import find_floor_script
 from pb_pursuit.cli import main
 
-FLOOR = Path(__file__).resolve().parents[2] / "shared/bench/pybullet_floor.py"
+
+def _floor_script():
+    try:
+        return find_floor_script()
+    except FileNotFoundError:
+        return None
+
+
+FLOOR = _floor_script()
 
 
 def test_demo_writes_plot_and_table(tmp_path, capsys):
@@ -22,7 +30,7 @@ def test_demo_writes_plot_and_table(tmp_path, capsys):
     assert "runner" in out and "contacts: none" in out
 
 
-@pytest.mark.skipif(not FLOOR.is_file(), reason="needs ../shared/bench/pybullet_floor.py")
+@pytest.mark.skipif(FLOOR is None, reason="needs shared/bench/pybullet_floor.py (or $PB_PURSUIT_FLOOR)")
 def test_bench_reports_floor_simulator_and_their_ratio(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert main(["bench", "--drones", "2", "--physics", "drag", "--steps", "200", "--repeats", "1",
