@@ -1,0 +1,31 @@
+"""The `pb-pursuit` command line: one entry point, one module per subcommand (each with ``register``, which adds
+its parser, and ``run``), one console, progress bar and ``--json`` helper for all (`pb_pursuit.cli.output`).
+
+Each subcommand module imports the simulator only inside the work it does, so that ``pb-pursuit --help``, and
+later the flight-day commands, start without PyBullet or numba.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+SUBCOMMANDS = ("demo", "view", "bench", "calibrate", "released")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pb-pursuit", description="PyBullet Tello gym for multi-pursuit evasion "
+                                                                    "(AMS-DRL) with a Sim2Real pipeline")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in SUBCOMMANDS:
+        importlib.import_module(f"pb_pursuit.cli.{name}").register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,2 @@
+"""What every layer shares and nothing else: the game's vocabulary, argument checks, data-file lookup and
+atomic writes. A leaf: it imports no other part of pb_pursuit, and neither PyBullet nor numba."""

@@ -1,0 +1,59 @@
+"""Argument checks, one home for each kind, so that every setting is refused the same way: a ValueError that
+names the argument, what it got and what is accepted.
+
+A bool is not a count (``n_chasers=True`` is refused, although ``True == 1``) and a string is not a switch.
+"""
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+
+def is_count(value) -> bool:
+    """Whether ``value`` is an integer (Python or numpy) and not a bool."""
+    return isinstance(value, (numbers.Integral, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def check_count(name: str, value, minimum: int = 0, maximum: int | None = None) -> int:
+    """``value`` as an int; ValueError unless it is an integer (not a bool) in [minimum, maximum]."""
+    in_range = is_count(value) and value >= minimum and (maximum is None or value <= maximum)
+    if not in_range:
+        accepted = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
+        raise ValueError(f"{name} must be an integer {accepted}, got {value!r}")
+    return int(value)
+
+
+def check_switch(name: str, value) -> bool:
+    """``value`` as a bool; ValueError unless it is True or False (numpy's bools too)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def check_choice(name: str, value, choices) -> object:
+    """``value`` itself; ValueError unless it is one of ``choices``."""
+    if isinstance(value, (bool, np.bool_)) or value not in choices:
+        raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
+    return value
+
+
+def check_positive(name: str, value) -> float:
+    """``value`` as a float; ValueError unless it is a finite number > 0 (a bool is not a number)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.floating, np.integer)) \
+            or not np.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def check_array(name: str, value, shape: tuple) -> np.ndarray:
+    """``value`` as a float array of ``shape``; ValueError unless it converts, has that shape and is finite."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a numeric array of shape {shape}, got {value!r}") from None
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (no NaN or inf), got {arr.tolist()}")
+    return arr

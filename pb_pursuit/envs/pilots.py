@@ -1,0 +1,66 @@
+"""A frozen policy flying some of the game's drones: the opponents of Runner-v0 and of the chaser VecEnv, and
+both sides in `pb-pursuit view`.
+
+A pilot observes the game's true state (not the perturbed observations of the learning side), built the way
+its policy was trained: in the policy's ``frame``, with its ``velocities`` and a ``history`` of that many
+frames (the newest last, the first repeated after `reset`, as the env does). It draws any randomness from its
+own generator, so that several pilots can share one policy object and still be seeded each on its own.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from pb_pursuit import game, policies
+
+
+def resolve_policy(spec, config, role: str):
+    """The policy ``spec`` names for ``role`` in a game of ``config`` (`pb_pursuit.policies.load`, with that
+    game's chaser count, action width and the role's vmax), or ``spec`` itself if it is already a policy."""
+    if not isinstance(spec, str):
+        return spec
+    vmax = float(config.speed_limits[0]) if role == "runner" else config.vmax
+    return policies.load(spec, role=role, n_chasers=config.n_chasers, act_dim=config.action_dim, vmax=vmax)
+
+
+class Pilot:
+    """``policy`` (an object with ``act``, and optionally ``frame``, ``velocities``, ``history`` and ``rng``)
+    flying drones of ``role`` in ``env`` (a `pb_pursuit.envs.pursuit_evasion.PursuitEvasionEnv`). Call `reset`
+    after each env reset and `actions` once per env step."""
+
+    def __init__(self, policy, env, role: str):
+        config = dataclasses.replace(env.config, frame=getattr(policy, "frame", env.config.frame),
+                                     velocities=bool(getattr(policy, "velocities", False)),
+                                     history=int(getattr(policy, "history", 1)))
+        self.policy, self.env = policy, env
+        self.rng = getattr(policy, "rng", None)
+        self._layout = game.ObservationLayout(config)
+        self._width = config.frame_width(role)
+        self._history = game.FrameHistory(config.n_drones, config.history, self._layout.width, dtype=float)
+        self._rows = {agent: k for k, agent in enumerate(env.possible_agents)}
+
+    def seed(self, seed: int, stream: int = 2) -> None:
+        """Seed this pilot's generator: key [seed, stream], apart from the env's spawns (key seed) and its
+        perturbations ([seed, 1]); two pilots of one env take different streams."""
+        self.rng = np.random.default_rng([seed, stream])
+
+    def reset(self) -> None:
+        """A new episode: the next observation starts a fresh history."""
+        self._history.reset()
+
+    def actions(self, agents) -> dict:
+        """{agent: action} for ``agents`` from the env's current state."""
+        if not agents:
+            return {}
+        env, state = self.env, self.env.state
+        frame = self._layout.frames(env.target, state.pos, state.vel, state.rpy[:, 2])
+        rows = [self._rows[a] for a in agents]
+        if self._history.frames.shape[1] == 1:
+            obs = frame[rows, :self._width]
+        else:
+            self._history.push(frame)
+            obs = self._history.frames[rows, :, :self._width].reshape(len(rows), -1)
+        if self.rng is not None and hasattr(self.policy, "rng"):
+            self.policy.rng = self.rng
+        return dict(zip(agents, self.policy.act(obs)))

@@ -1,0 +1,351 @@
+"""The multi-pursuit-evasion game as a PettingZoo ParallelEnv: one runner, N chasers, one target box.
+
+    from pb_pursuit import pursuit_evasion_v0
+    env = pursuit_evasion_v0.parallel_env(n_chasers=2, scenario="random")
+
+(`pb_pursuit.pursuit_evasion_v0` re-exports this module's `env`, `parallel_env` and `raw_env`.)
+
+## Agents
+"runner" (drone 0, white) and "chaser_0" ... "chaser_{N-1}" (drones 1..N, blue). N = 0 is the cold-start stage.
+
+## Observation space (float32; world frame by default, each agent's yaw frame with ``frame="yaw"``)
+| agent | shape | content |
+| --- | --- | --- |
+| runner | 3 (N + 1) | p_g - p_r, then p_cj - p_r for each chaser j |
+| chaser i | 3 N | p_cj - p_ci for each other chaser j in order, then p_r - p_ci |
+``velocities=True`` appends the agent's own world (or yaw-frame) velocity; ``history=k`` stacks the last k
+frames, newest last (the first frame is repeated at reset).
+
+## Action space
+Box(-1, 1, (4,)) per agent: [vx, vy, vz] x vmax (the runner's own ``runner_vmax`` if given) and yaw rate x
+omega_max, in the body yaw frame, tracked by the drone's onboard controller (whose limits are set to vmax and
+omega_max). ``action_dim=3`` drops the yaw rate (held at 0), like the authors' released models.
+
+## Rewards (w1 = 10000, T_max = max_steps = 1000, C1 = C2 = 1000, d_eps = 0.5 m)
+Every step, each agent still in the game: -w1 / T_max. Runner: +C1 on reaching the target, -C2 on a crash
+(a chaser, a wall, the floor or the ceiling), C1 (1 - |p_rg,T| / |p_rg,0|) at the timeout. Chaser i: +C1
+when the team captures the runner or drives it into a wall, -C2 when it crashes (wall, floor, ceiling, target
+or a teammate: it then leaves the game), -C2 when it comes closer than d_eps to a teammate (once per approach).
+See `pb_pursuit.game.referee` for why each open case was decided so.
+
+## Starting state
+Scenario "random": target, runner and chasers uniform in the room, at least ``spawn_clearance`` (0.4 m) from
+every surface and ``spawn_separation`` (1 m) apart, yaws uniform; velocities zero, motors at hover.
+"paper-test": the paper's fixed target and runner (shifted into the room, see `pb_pursuit.game.scenarios`), chasers
+random. A callable (rng, config) -> `pb_pursuit.game.Spawn` is a custom scenario.
+
+## Episode end
+Terminated for all on "reached", "captured" or "runner_crash"; truncated for all at max_steps ("timeout");
+a crashed chaser is terminated alone. ``infos[agent]["outcome"]`` holds the outcome at the end.
+
+## Infos
+``infos[agent]["pos"]``: the drone's true world position; ``infos["runner"]["target"]``: the target centre;
+with randomisation, ``infos[agent]["params"]``: the scalars drawn for that drone this episode (read-only).
+Infos are ground truth: never delayed or noised.
+
+## Randomisation and latency
+``randomization=`` (`pb_pursuit.perturb.randomization`: a preset "none" / "tello", laws as a dict, or a YAML path)
+draws each drone's physical and controller parameters, sensor noise and gusts per episode; ``latency=``
+(`pb_pursuit.perturb.latency`) delays and drops commands (at physics-substep resolution), delays observations and
+repeats each action for ``action_repeat`` control steps (rewards summed; ``max_steps`` counts control steps).
+`set_perturbations` changes either from the next reset; `pb_pursuit.envs.wrappers` does it as a wrapper.
+
+## Rendering
+``render_mode="rgb_array"``: `render()` returns an (H, W, 3) uint8 frame from ``camera`` (a
+`pb_pursuit.core.camera.Camera`, default the 3/4 view of the room at 320 x 240), drawn headless by PyBullet's
+TinyRenderer. ``render_mode="human"`` flies in PyBullet's GUI window (a display is needed) and `step` keeps
+the episode at real time (``metadata["render_fps"]`` = ctrl_hz / action_repeat, one frame per env step).
+
+## Arguments
+n_chasers=2, scenario="random", render_mode=None, camera=None, params=None (the drones' TelloParams: None for
+the shipped tello.urdf, a TelloParams, or the path of a `pb-pursuit calibrate` YAML; randomisation is centred
+on them), randomization=None, latency=None, seed via reset(seed=...), and every GameConfig field:
+vmax, runner_vmax, omega_max, action_dim, max_steps, w1, c1, c2, d_eps, frame, velocities, history,
+spawn_clearance, spawn_separation, physics ("full"), pyb_hz (240), ctrl_hz (48), arena.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+from collections.abc import Mapping
+
+import gymnasium
+import numpy as np
+from pettingzoo import ParallelEnv
+from pettingzoo.utils import parallel_to_aec
+
+from pb_pursuit import game
+from pb_pursuit.core.camera import Camera
+from pb_pursuit.core.params import as_params
+from pb_pursuit.core.simulator import Simulator
+from pb_pursuit.perturb.perturbations import Perturbations
+
+RENDER_MODES = ("human", "rgb_array")
+_KEEP = object()
+
+
+def env(**kwargs):
+    """The AEC version (PettingZoo's parallel_to_aec) of `parallel_env`."""
+    return parallel_to_aec(parallel_env(**kwargs))
+
+
+def raw_env(**kwargs):
+    """The AEC version without further wrappers; the game has none, so this is `env`."""
+    return env(**kwargs)
+
+
+def parallel_env(n_chasers: int = 2, scenario="random", render_mode=None, **game_config):
+    """The game as a PettingZoo ParallelEnv (`PursuitEvasionEnv`; arguments in the module docstring)."""
+    return PursuitEvasionEnv(n_chasers=n_chasers, scenario=scenario, render_mode=render_mode, **game_config)
+
+
+class PursuitEvasionEnv(ParallelEnv):
+    """See the module docstring for the MDP.
+
+    A step costs the Simulator's step plus a fixed handful of numpy calls whatever the number of agents: the
+    actions are stacked into one command array, every observation frame comes from one `game.ObservationLayout`
+    call and the agents' observations from one gather out of the history, rewards and outcome from
+    `game.Referee.judge`.
+    """
+
+    metadata = {"name": "pursuit_evasion_v0", "render_modes": list(RENDER_MODES), "render_fps": 48,
+                "is_parallelizable": True}
+
+    def __init__(self, n_chasers: int = 2, scenario="random", render_mode=None, camera: Camera | None = None,
+                 params=None, randomization=None, latency=None, **game_config):
+        unknown = sorted(set(game_config) - {f.name for f in dataclasses.fields(game.GameConfig)})
+        if unknown:
+            raise ValueError(f"unknown game setting(s) {unknown}; known: "
+                             f"{[f.name for f in dataclasses.fields(game.GameConfig)]}")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {list(RENDER_MODES)}, got {render_mode!r}")
+        if camera is not None and not isinstance(camera, Camera):
+            raise TypeError(f"camera must be a pb_pursuit.core.camera.Camera or None, got {type(camera).__name__}")
+        self.config = cfg = game.GameConfig(n_chasers=n_chasers, **game_config)
+        self.spawner = game.scenario_spawner(scenario)
+        if render_mode == "human":
+            _require_display()
+        self.render_mode = render_mode
+        self.camera = camera if camera is not None else Camera.overlooking(cfg.arena)
+        self.possible_agents = ["runner"] + [f"chaser_{i}" for i in range(cfg.n_chasers)]
+        self.agents = []
+        base = as_params(params)
+        params = [base.replace(vmax=float(v), yaw_rate_max=cfg.omega_max) for v in cfg.speed_limits]
+        self.perturbations = Perturbations(randomization, latency, params, cfg.pyb_hz, cfg.ctrl_hz)
+        self._next_perturbations = None  # set_perturbations' settings, taken up at the next reset
+        self.metadata = dict(type(self).metadata, render_fps=cfg.ctrl_hz / self.perturbations.action_repeat)
+        self.sim = Simulator(cfg.n_drones, physics=cfg.physics, pyb_hz=cfg.pyb_hz, ctrl_hz=cfg.ctrl_hz,
+                             params=params, arena=cfg.arena, gui=render_mode == "human")
+        self._layout = game.ObservationLayout(cfg)
+        self._row = {agent: k for k, agent in enumerate(self.possible_agents)}
+        widths = [cfg.frame_width("runner")] + [cfg.frame_width("chaser")] * cfg.n_chasers
+        self._observation_spaces, self._action_spaces = {}, {}
+        extent = np.asarray(cfg.arena.size)
+        for agent, width in zip(self.possible_agents, widths):
+            bound = np.tile(np.concatenate([np.tile(extent, (width - (3 if cfg.velocities else 0)) // 3),
+                                            np.full(3, 2.0 * float(cfg.speed_limits.max())) if cfg.velocities
+                                            else np.zeros(0)]), cfg.history)
+            if cfg.frame == "yaw":
+                bound = np.full_like(bound, float(np.linalg.norm(extent)))
+            bound = bound.astype(np.float32)
+            self._observation_spaces[agent] = gymnasium.spaces.Box(-bound, bound, dtype=np.float32)
+            self._action_spaces[agent] = gymnasium.spaces.Box(-1.0, 1.0, (cfg.action_dim,), dtype=np.float32)
+        # Agent k's observation is history[k, :, :width_k] flattened: one gather of all of them, then slices.
+        self._history = game.FrameHistory(cfg.n_drones, cfg.history, self._layout.width)
+        flat = np.arange(self._history.frames.size).reshape(self._history.frames.shape)
+        self._gather = np.concatenate([flat[k, :, :w].ravel() for k, w in enumerate(widths)])
+        ends = np.cumsum([cfg.history * w for w in widths])
+        self._obs_slice = {agent: slice(end - cfg.history * w, end)
+                           for agent, w, end in zip(self.possible_agents, widths, ends)}
+        self._scale = np.column_stack([np.repeat(cfg.speed_limits[:, None], 3, axis=1),
+                                       np.full(cfg.n_drones, cfg.omega_max)])[:, :cfg.action_dim]
+        self._cmd = np.zeros((cfg.n_drones, 4))
+        self._cmd_actions = self._cmd[:, :cfg.action_dim]  # the yaw-rate column stays 0 with action_dim=3
+        self._referee = game.Referee(cfg)
+        self._np_random = np.random.default_rng()
+        self._wall_start = None
+        self._state = None  # `state`, built when first asked for after each reset or step
+
+    @property
+    def state(self):
+        """The simulator's state (`pb_pursuit.core.simulator.SimState`) after the last reset or step."""
+        if self._state is None:
+            self._state = self.sim.state
+        return self._state
+
+    def set_perturbations(self, randomization=_KEEP, latency=_KEEP) -> None:
+        """Change the randomisation and/or the latency (specs as for the constructor) from the next reset; the
+        episode under way keeps its own. A bad spec raises ValueError and changes nothing."""
+        old = self._next_perturbations or self.perturbations
+        new = Perturbations(old.randomization if randomization is _KEEP else randomization,
+                            old.latency if latency is _KEEP else latency, old.nominal, old.pyb_hz, old.ctrl_hz)
+        new.rng = old.rng
+        self._next_perturbations = new
+
+    def observation_space(self, agent):
+        return self._observation_spaces[agent]
+
+    def action_space(self, agent):
+        return self._action_spaces[agent]
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, seed=None, options=None):
+        if self._next_perturbations is not None:
+            self.perturbations, self._next_perturbations = self._next_perturbations, None
+            self.metadata["render_fps"] = self.config.ctrl_hz / self.perturbations.action_repeat
+        if seed is not None:
+            self._np_random = np.random.default_rng(seed)
+            self.perturbations.seed(seed)
+        spawn = self.spawner(self._np_random, self.config)
+        positions = np.vstack([spawn.runner, spawn.chasers]) if self.config.n_chasers else spawn.runner[None]
+        self.perturbations.begin(self.sim)
+        self._scale[:, :3] = np.array([prm.vmax for prm in self.sim.params])[:, None]  # a full action: full stick
+        self.sim.reset(positions, yaws=spawn.yaws, target=spawn.target)
+        self.target = np.asarray(spawn.target, dtype=float)
+        self._referee.start(positions[0], self.target)
+        self.agents = list(self.possible_agents)
+        self._steps = 0
+        self._wall_start = None
+        self._state = None
+        self.perturbations.started(self.sim, self.state)
+        pos = self.sim.positions
+        self._history.start(self._frames(pos))
+        return self._observations(self.agents), self._infos(pos, self.agents)
+
+    def step(self, actions):
+        live = self.agents
+        self._command(actions, live)
+        perturbations, total, crashed = self.perturbations, None, []
+        for _ in range(perturbations.action_repeat):
+            try:
+                self.sim.step(self._cmd)
+            except ValueError:
+                if np.isnan(self._cmd).any():  # the simulator refuses it before anything moves
+                    bad = [a for a in live if np.isnan(self._cmd[self._row[a]]).any()]
+                    raise ValueError(f"actions must be numbers in [-1, 1]; NaN in the action of {bad}") from None
+                raise
+            self._steps += 1
+            self._state = None
+            if perturbations.gusty:
+                perturbations.advance_gusts(self.sim)
+            if perturbations.keeps_history:
+                perturbations.after_step(self.state)
+            pos = self.sim.positions
+            result = self._referee.judge(self.sim.contacts, pos, self._steps)
+            total = result.rewards if total is None else total + result.rewards
+            if result.crashed:
+                crashed.extend(result.crashed)
+                self.sim.cut_motors(~self._referee.active)
+            if result.outcome is not None:
+                break
+        all_rewards = total.tolist()
+        rewards = (dict(zip(live, all_rewards)) if len(live) == self.config.n_drones
+                   else {a: all_rewards[self._row[a]] for a in live})
+        ended = result.outcome is not None
+        terminations = dict.fromkeys(live, ended and result.outcome != "timeout")
+        truncations = dict.fromkeys(live, result.outcome == "timeout")
+        for k in crashed:
+            terminations[self.possible_agents[k]] = True
+        self._frames(pos, out=self._history.advance())
+        observations = self._observations(live)
+        infos = self._infos(pos, live)
+        if ended:
+            for a in live:
+                infos[a]["outcome"] = result.outcome
+            self.agents = []
+        elif crashed:
+            self.agents = [a for a in live if not terminations[a]]
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def render(self):
+        """"rgb_array": the frame (H, W, 3) uint8 through ``camera``; "human": waits until the wall clock has
+        caught up with the simulated time, so that the GUI shows the episode at real speed (returns None)."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self.render_mode == "rgb_array":
+            return self.sim.render(self.camera)
+        now = time.perf_counter()
+        if self._wall_start is None:  # first frame since reset
+            self._wall_start = now - self._steps / self.config.ctrl_hz
+        lag = self._wall_start + self._steps / self.config.ctrl_hz - now
+        if lag > 0:
+            time.sleep(lag)
+        return None
+
+    def close(self):
+        self.sim.close()
+
+    # ------------------------------------------------------------------ helpers
+    def _command(self, actions, live):
+        """Write the live agents' actions, clipped to [-1, 1] and scaled to m/s and rad/s, into ``_cmd``
+        (the others' rows zero)."""
+        if type(actions) is not dict and not isinstance(actions, Mapping):
+            raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
+        if not live:  # a finished episode stepped on: the drones get no command
+            self._cmd.fill(0.0)
+            return
+        try:
+            stacked = np.array([actions[a] for a in live], dtype=float)
+        except KeyError:
+            raise ValueError(f"step needs an action for every live agent; missing "
+                             f"{[a for a in live if a not in actions]}") from None
+        except (TypeError, ValueError):
+            stacked = None
+        if stacked is None or stacked.shape != (len(live), self.config.action_dim):
+            for a in live:  # some action is malformed: name it
+                self._checked_action(a, actions[a])
+        np.minimum(np.maximum(stacked, -1.0, out=stacked), 1.0, out=stacked)  # np.clip, minus its overhead
+        if len(live) == self.config.n_drones:
+            np.multiply(stacked, self._scale, out=self._cmd_actions)
+        else:
+            rows = [self._row[a] for a in live]
+            self._cmd.fill(0.0)
+            self._cmd_actions[rows] = stacked * self._scale[rows]
+
+    def _checked_action(self, agent, action) -> None:
+        try:
+            action = np.asarray(action, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"action of {agent} must be {self.config.action_dim} numbers in [-1, 1], "
+                             f"got {action!r}") from None
+        if action.shape != (self.config.action_dim,):
+            raise ValueError(f"action of {agent} must have shape ({self.config.action_dim},), got {action.shape}")
+
+    def _frames(self, pos, out=None):
+        """The observation frames from the true positions ``pos`` (n, 3), or from the perturbed view of the
+        state when observations are delayed or noisy."""
+        if self.perturbations.corrupts_observations:
+            pos, vel, yaws = self.perturbations.observe(self.state)
+        elif self._layout.rotates:
+            vel, yaws = self.state.vel, self.state.rpy[:, 2]
+        else:
+            vel, yaws = self.sim.velocities, None
+        return self._layout.frames(self.target, pos, vel, yaws, out=out)
+
+    def _observations(self, agents):
+        flat = self._history.frames.reshape(-1)[self._gather]  # a fresh array: later steps do not change it
+        return {agent: flat[self._obs_slice[agent]] for agent in agents}
+
+    def _infos(self, pos, agents):
+        """The infos, holding views of ``pos``, a copy of the simulator's positions made for this step."""
+        infos = {agent: {"pos": pos[self._row[agent]]} for agent in agents}
+        if self.perturbations.randomization.laws:
+            for agent, info in infos.items():
+                info["params"] = dict(self.perturbations.reported[self._row[agent]])
+        if "runner" in infos:
+            infos["runner"]["target"] = self.target.copy()
+        return infos
+
+
+def _require_display() -> None:
+    """Raise RuntimeError unless a GUI can open: on Linux PyBullet's GUI without an X display ends the whole
+    process (exit status 1) instead of raising, so ask before connecting."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise RuntimeError("render_mode='human' opens PyBullet's GUI, which needs a display, and DISPLAY is not "
+                           "set; render headless with render_mode='rgb_array' (or record a video: pb-pursuit "
+                           "view --video out.mp4), or run under xvfb-run")

@@ -1,0 +1,69 @@
+"""The game's settings as one frozen, checked dataclass (the table is the env's docstring)."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from pb_pursuit.common.checks import check_choice, check_count, check_positive, check_switch
+from pb_pursuit.common.vocabulary import ACT_DIMS, FRAMES, PHYSICS, frame_width
+from pb_pursuit.core.arena import ArenaConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class GameConfig:
+    """The paper's game, every constant configurable (see the env docstring for the table)."""
+
+    n_chasers: int = 2
+    vmax: float = 1.0
+    runner_vmax: float | None = None
+    omega_max: float = 20.0
+    action_dim: int = 4
+    max_steps: int = 1000
+    w1: float = 10000.0
+    c1: float = 1000.0
+    c2: float = 1000.0
+    d_eps: float = 0.5
+    frame: str = "world"
+    velocities: bool = False
+    history: int = 1
+    spawn_clearance: float = 0.4
+    spawn_separation: float = 1.0
+    physics: str = "full"
+    pyb_hz: int = 240
+    ctrl_hz: int = 48
+    arena: ArenaConfig = ArenaConfig()
+
+    def __post_init__(self):
+        check_count("n_chasers", self.n_chasers)
+        for name in ("vmax", "omega_max", "w1", "c1", "c2", "d_eps", "spawn_separation", "spawn_clearance"):
+            check_positive(name, getattr(self, name))
+        if self.runner_vmax is not None:
+            check_positive("runner_vmax (or None: same as vmax)", self.runner_vmax)
+        check_choice("action_dim (3: no yaw rate, or 4)", self.action_dim, ACT_DIMS)
+        check_count("max_steps", self.max_steps, minimum=1)
+        check_choice("frame", self.frame, FRAMES)
+        check_switch("velocities", self.velocities)
+        check_count("history", self.history, minimum=1)
+        check_count("pyb_hz [Hz]", self.pyb_hz, minimum=1)
+        check_count("ctrl_hz [Hz]", self.ctrl_hz, minimum=1)
+        check_choice("physics", self.physics, PHYSICS)
+
+    @property
+    def n_drones(self) -> int:
+        return self.n_chasers + 1
+
+    @property
+    def speed_limits(self) -> np.ndarray:
+        """vmax per drone, runner first [m/s]."""
+        runner = self.vmax if self.runner_vmax is None else self.runner_vmax
+        return np.array([runner] + [self.vmax] * self.n_chasers)
+
+    @property
+    def step_penalty(self) -> float:
+        return -self.w1 / self.max_steps
+
+    def frame_width(self, role: str) -> int:
+        """Length of one observation frame: relative positions (and, with ``velocities``, own velocity)."""
+        return frame_width(role, self.n_chasers, self.velocities)
+

@@ -1,0 +1,29 @@
+"""Perturbation settings given as plain data: a preset name, a dict, or a YAML file (the randomisation and
+latency specs), resolved to one dict."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+
+def resolve_settings(spec, presets: dict, section: str, what: str) -> dict:
+    """The settings dict that ``spec`` names: None (the "none" preset), a preset name, a dict, or the path of a
+    YAML file holding such a dict, either as the whole file or under the key ``section``. ``what`` names the
+    setting in error messages."""
+    if spec is None:
+        spec = "none"
+    if isinstance(spec, (str, Path)) and str(spec) in presets:
+        return dict(presets[str(spec)])
+    if isinstance(spec, (str, Path)):
+        path = Path(spec)
+        if path.suffix not in (".yaml", ".yml"):
+            raise ValueError(f"{what} must be one of the presets {sorted(presets)}, a dict or a YAML path, "
+                             f"got {spec!r}")
+        if not path.is_file():
+            raise ValueError(f"{what} file {path} does not exist")
+        loaded = yaml.safe_load(path.read_text()) or {}
+        spec = loaded.get(section, loaded) if isinstance(loaded, dict) else loaded
+    if not isinstance(spec, dict):
+        raise ValueError(f"{what} must be a preset name, a dict or a YAML path, got {spec!r}")
+    return dict(spec)

@@ -1,0 +1,94 @@
+"""Policies with one interface for the simulator, evaluation and hardware: ``act(obs_batch) -> actions``.
+
+    from pb_pursuit.policies import load
+    pi = load("pid", role="chaser")                        # a built-in baseline
+    pi = load("runs/x/runner.onnx", role="runner")         # our ONNX export (contract in its metadata)
+    pi = load("runs/x/runner.zip", role="runner")          # a stable-baselines3 model, deterministic
+    pi = load(".../ams-drl-released/runner.onnx", role="runner")  # the authors' released ML-Agents policy
+    actions = pi.act(obs_batch)                            # (batch, obs_dim) -> (batch, act_dim) in [-1, 1]
+
+Observations are the game's (see `pb_pursuit.envs.pursuit_evasion`), actions normalised to [-1, 1] with the
+velocity part first. Every policy has a ``frame`` ("world" or "yaw"): the frame its observations must be in,
+which the environments honour when they drive a policy themselves. The scripted baselines of the paper read
+relative positions in each drone's yaw frame and command no yaw rate. Built in: "random", "pid" (chaser),
+"apf" (runner), "straight" (runner). Modules: `baselines`, `files` (ONNX exports and SB3 .zip models, and the metadata
+contract) and `released` (the adapter of the authors' released ML-Agents models).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from pb_pursuit.common.vocabulary import ROLES
+from pb_pursuit.policies import files as policy_files
+from pb_pursuit.policies.baselines import (BUILT_IN, BUILT_IN_ROLES, APFRunner, PIDChaser, Policy, RandomPolicy,
+                                           StraightRunner)
+from pb_pursuit.policies.released import ReleasedPolicy, is_ml_agents
+
+__all__ = ["BUILT_IN", "BUILT_IN_ROLES", "APFRunner", "PIDChaser", "Policy", "RandomPolicy", "ReleasedPolicy",
+           "StraightRunner", "load"]
+
+
+FILE_SUFFIXES = (".onnx", ".zip")
+# keyword options each kind of file policy accepts through `load`
+FILE_OPTIONS = {"onnx": ("intra_op_threads",), "zip": ("frame", "velocities", "history"),
+                "released": ("axes", "stick_scale", "deterministic", "intra_op_threads")}
+
+
+def load(spec, role: str, n_chasers: int = 2, act_dim: int = 4, vmax: float = 1.0, seed=None, **options):
+    """A policy for ``role`` ("runner" or "chaser") in a game with ``n_chasers`` chasers and ``act_dim``
+    (3 or 4) actions.
+
+    ``spec`` is a built-in name ("random", "pid", "apf", "straight"; ``vmax`` [m/s] scales their velocity,
+    ``seed`` seeds "random"), or a path:
+    - ``*.onnx`` exported by this project: run by onnxruntime (one intra-op thread unless
+      ``intra_op_threads`` says otherwise); its metadata (`pb_pursuit.policies.files`) must match role,
+      n_chasers and act_dim, and gives the frame.
+    - ``*.onnx`` exported by Unity ML-Agents (input obs_0, output continuous_actions), i.e. the AMS-DRL
+      authors' released policies: wrapped by `pb_pursuit.policies.released.ReleasedPolicy` (options ``axes``,
+      ``stick_scale``, ``deterministic``; ``seed`` seeds its action noise); n_chasers must be 2.
+    - ``*.zip`` saved by stable-baselines3: acts deterministically on the CPU; its spaces must match role,
+      n_chasers and act_dim; options ``frame`` ("world" default, or "yaw"), ``velocities`` (False) and
+      ``history`` (1) are the observation options it was trained with.
+    File policies return normalised actions whatever ``vmax``. ValueError for an unknown name or suffix, a
+    role a policy does not play, a contract mismatch or an option the kind does not take; FileNotFoundError
+    for a missing file.
+    """
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+    if isinstance(spec, str) and spec in BUILT_IN:
+        if options:
+            raise ValueError(f"built-in policy {spec!r} takes no options, got {sorted(options)}")
+        if role not in BUILT_IN_ROLES[spec]:
+            raise ValueError(f"policy {spec!r} plays {BUILT_IN_ROLES[spec]}, not {role!r}")
+        return BUILT_IN[spec](role, n_chasers, act_dim=act_dim, vmax=vmax, seed=seed)
+    if not isinstance(spec, (str, os.PathLike)) or Path(spec).suffix.lower() not in FILE_SUFFIXES:
+        raise ValueError(f"unknown policy {spec!r}; built in: {sorted(BUILT_IN)}, or a path to a "
+                         f"{' or '.join(FILE_SUFFIXES)} file")
+    path = Path(spec)
+    if not path.is_file():
+        raise FileNotFoundError(f"policy file {path} does not exist")
+    return _load_file(path, role, n_chasers, act_dim, seed, options)
+
+
+def _load_file(path: Path, role: str, n_chasers: int, act_dim: int, seed, options: dict):
+    if path.suffix.lower() == ".zip":
+        kind, model = "zip", None
+    else:
+        import onnx
+        from google.protobuf.message import DecodeError
+
+        try:
+            model = onnx.load(path)
+        except DecodeError as exc:
+            raise ValueError(f"{path} is not a readable ONNX model: {exc}") from exc
+        kind = "released" if is_ml_agents(model) else "onnx"
+    unknown = sorted(set(options) - set(FILE_OPTIONS[kind]))
+    if unknown:
+        raise ValueError(f"option(s) {unknown} do not apply to {path.name} ({kind} policy); accepted: "
+                         f"{list(FILE_OPTIONS[kind])}")
+    if kind == "zip":
+        return policy_files.SB3Policy(path, role, n_chasers, act_dim, **options)
+    if kind == "released":
+        return ReleasedPolicy(path, role, n_chasers, act_dim, seed=seed, model=model, **options)
+    return policy_files.OnnxPolicy(path, model, role, n_chasers, act_dim, **options)

@@ -1,0 +1,81 @@
+"""The paper's scripted baselines and the simplest policies, behind the one interface ``act(obs_batch)``.
+
+The scripted baselines read relative positions in each drone's yaw frame (``frame = "yaw"``) and command no
+yaw rate; their velocity is scaled by ``vmax`` into the game's normalised actions.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class Policy:
+    """Base: ``act`` maps (batch, obs_dim) observations to (batch, act_dim) actions in [-1, 1]."""
+
+    frame = "world"
+
+    def __init__(self, role: str, n_chasers: int, act_dim: int = 4, vmax: float = 1.0, seed=None):
+        self.role, self.n_chasers, self.act_dim, self.vmax = role, n_chasers, act_dim, vmax
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs_batch) -> np.ndarray:
+        obs = np.atleast_2d(np.asarray(obs_batch, dtype=float))
+        velocity = np.clip(self.velocity(obs) / self.vmax, -1.0, 1.0)
+        return np.concatenate([velocity, np.zeros((len(obs), self.act_dim - 3))], axis=1).astype(np.float32)
+
+    def velocity(self, obs: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+
+class RandomPolicy(Policy):
+    """Paper baseline (1): moves randomly at up to vmax; a fresh uniform action every call."""
+
+    def act(self, obs_batch):
+        n = len(np.atleast_2d(obs_batch))
+        return self.rng.uniform(-1.0, 1.0, size=(n, self.act_dim)).astype(np.float32)
+
+
+class PIDChaser(Policy):
+    """Paper baseline (2): a = kp p_cr, kp = 2, towards the runner (the last vector of the observation)."""
+
+    frame = "yaw"
+    kp = 2.0
+
+    def velocity(self, obs):
+        return self.kp * obs[:, 3 * (self.n_chasers - 1):3 * self.n_chasers]
+
+
+class StraightRunner(Policy):
+    """Flies straight at the target at vmax, ignoring the chasers (the CPC-TP training opponent)."""
+
+    frame = "yaw"
+
+    def velocity(self, obs):
+        to_target = obs[:, :3]
+        return self.vmax * to_target / np.maximum(np.linalg.norm(to_target, axis=1, keepdims=True), 1e-9)
+
+
+class APFRunner(Policy):
+    """Paper baseline (APF): attraction to the target (xi = 2, conic beyond d*_g = 0.5 m) and repulsion
+    from the nearest chaser within D* = 0.5 m (zeta = 2); the velocity is F = -grad U."""
+
+    frame = "yaw"
+    xi, zeta, d_goal, d_safe = 2.0, 2.0, 0.5, 0.5
+
+    def velocity(self, obs):
+        to_target = obs[:, :3]
+        d = np.linalg.norm(to_target, axis=1, keepdims=True)
+        force = np.where(d <= self.d_goal, self.xi * to_target, self.d_goal * self.xi * to_target / np.maximum(d, 1e-9))
+        if self.n_chasers:
+            chasers = obs[:, 3:3 * (self.n_chasers + 1)].reshape(len(obs), self.n_chasers, 3)
+            dist = np.linalg.norm(chasers, axis=2)
+            nearest = np.argmin(dist, axis=1)
+            rows = np.arange(len(obs))
+            big_d = np.maximum(dist[rows, nearest], 1e-6)[:, None]
+            away = -chasers[rows, nearest] / big_d  # grad D points from the chaser to the runner
+            push = self.zeta * (1.0 / big_d - 1.0 / self.d_safe) / big_d**2 * away
+            force = force + np.where(big_d <= self.d_safe, push, 0.0)
+        return force
+
+
+BUILT_IN = {"random": RandomPolicy, "pid": PIDChaser, "apf": APFRunner, "straight": StraightRunner}
+BUILT_IN_ROLES = {"pid": ("chaser",), "apf": ("runner",), "straight": ("runner",), "random": ("runner", "chaser")}

@@ -1,0 +1,261 @@
+"""Policies read from files: our own ONNX exports (with their contract in the metadata) and SB3 .zip models.
+
+An ONNX policy of this project carries its contract in the model's ``metadata_props``, under these keys:
+
+| key | value | meaning |
+| --- | --- | --- |
+| ``pb_pursuit.role`` | "runner" or "chaser" | the side it plays |
+| ``pb_pursuit.n_chasers`` | integer >= 0 | the game it was trained for (the observation layout depends on it) |
+| ``pb_pursuit.act_dim`` | 3 or 4 | action width: [vx, vy, vz] or [vx, vy, vz, yaw_rate], normalised |
+| ``pb_pursuit.frame`` | "world" or "yaw" | the frame its observations are expressed in |
+| ``pb_pursuit.velocities`` | "true" or "false" | whether its observations end with the drone's own velocity |
+| ``pb_pursuit.history`` | integer >= 1 | how many frames its observations stack, newest last |
+| ``pb_pursuit.obs_dim`` | integer >= 1 | observation width, which the fields above fix |
+
+The game's options ``velocities`` and ``history`` are part of the contract: an opponent driven by an env
+(`pb_pursuit.envs.pilots.Pilot`) is shown observations built the way it was trained.
+
+`export_metadata` writes them (and checks them), `save_onnx` writes a model atomically, `export_sb3` does both
+for a stable-baselines3 model. The graph must have one input (batch, obs_dim) and its first output must be the
+actions (batch, act_dim); actions are clipped to [-1, 1] like SB3's ``predict`` does, so an SB3 model and its
+ONNX export give the same actions.
+"""
+from __future__ import annotations
+
+import inspect
+import io
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from pb_pursuit.common.atomic_write import atomic_path
+from pb_pursuit.common.checks import check_choice, check_count, check_switch
+from pb_pursuit.common.vocabulary import ACT_DIMS, FRAMES, ROLES, observation_width
+
+METADATA_PREFIX = "pb_pursuit."
+METADATA_KEYS = tuple(METADATA_PREFIX + k for k in ("role", "n_chasers", "act_dim", "frame", "velocities",
+                                                    "history", "obs_dim"))
+
+
+def check_contract(role, n_chasers, act_dim, frame, obs_dim, velocities=False, history=1) -> dict:
+    """The contract as a dict of plain values; ValueError naming the first bad field."""
+    check_choice("role", role, ROLES)
+    check_count("n_chasers", n_chasers)
+    check_choice("act_dim", act_dim, ACT_DIMS)
+    check_choice("frame", frame, FRAMES)
+    check_switch("velocities", velocities)
+    check_count("history", history, minimum=1)
+    width = observation_width(role, int(n_chasers), bool(velocities), int(history))
+    if not isinstance(obs_dim, (int, np.integer)) or int(obs_dim) != width:
+        raise ValueError(f"obs_dim {obs_dim!r} does not match a {role} with {n_chasers} chaser(s), "
+                         f"velocities={bool(velocities)} and history={int(history)}, whose observations are "
+                         f"{width} wide (3 per vector, +3 with velocities, times history)")
+    return {"role": role, "n_chasers": int(n_chasers), "act_dim": int(act_dim), "frame": frame,
+            "velocities": bool(velocities), "history": int(history), "obs_dim": int(obs_dim)}
+
+
+def export_metadata(model, role: str, n_chasers: int, act_dim: int, frame: str, obs_dim: int,
+                    velocities: bool = False, history: int = 1):
+    """Write the policy contract into ``model.metadata_props`` (an onnx.ModelProto, changed in place and
+    returned); existing pb_pursuit keys are replaced, other keys kept."""
+    contract = check_contract(role, n_chasers, act_dim, frame, obs_dim, velocities, history)
+    kept = [(p.key, p.value) for p in model.metadata_props if p.key not in METADATA_KEYS]
+    del model.metadata_props[:]
+    text = {k: (str(v).lower() if isinstance(v, bool) else str(v)) for k, v in contract.items()}
+    for key, value in kept + [(METADATA_PREFIX + k, v) for k, v in text.items()]:
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+    return model
+
+
+def read_metadata(model) -> dict | None:
+    """The contract stored by `export_metadata`, or None when the model carries no pb_pursuit key.
+    ValueError if some keys are missing or malformed."""
+    props = {p.key: p.value for p in model.metadata_props if p.key.startswith(METADATA_PREFIX)}
+    if not props:
+        return None
+    missing = [k for k in METADATA_KEYS if k not in props]
+    if missing:
+        raise ValueError(f"ONNX metadata lacks {missing} (has {sorted(props)})")
+    raw = {k[len(METADATA_PREFIX):]: props[k] for k in METADATA_KEYS}
+    try:
+        numbers = {k: int(raw[k]) for k in ("n_chasers", "act_dim", "history", "obs_dim")}
+    except ValueError as exc:
+        raise ValueError(f"ONNX metadata holds a non-integer count: {raw}") from exc
+    if raw["velocities"] not in ("true", "false"):
+        raise ValueError(f"ONNX metadata pb_pursuit.velocities must be 'true' or 'false', got {raw['velocities']!r}")
+    return check_contract(raw["role"], numbers["n_chasers"], numbers["act_dim"], raw["frame"], numbers["obs_dim"],
+                          raw["velocities"] == "true", numbers["history"])
+
+
+def save_onnx(model, path) -> Path:
+    """Write an onnx.ModelProto to ``path`` through a temporary name and a rename; returns the path."""
+    import onnx
+
+    target = Path(path)
+    with atomic_path(target) as temporary:
+        onnx.save_model(model, temporary)
+    return target
+
+
+def export_sb3(model, path, role: str, n_chasers: int, frame: str, velocities: bool = False, history: int = 1,
+               opset: int = 17) -> Path:
+    """Export a stable-baselines3 model's deterministic action (before clipping) to ONNX with its contract.
+
+    Input "obs" (batch, obs_dim), output "actions" (batch, act_dim); `OnnxPolicy` clips to [-1, 1] as SB3's
+    ``predict`` does. ``frame``, ``velocities`` and ``history`` are the observation options the model was
+    trained with (SB3 does not record them).
+    """
+    import onnx
+    import torch
+
+    obs_dim, act_dim = _sb3_widths(model.observation_space, model.action_space)
+    contract = check_contract(role, n_chasers, act_dim, frame, obs_dim, velocities, history)
+    low, high = model.action_space.low, model.action_space.high
+    if not (np.all(low == -1.0) and np.all(high == 1.0)):
+        raise ValueError(f"export_sb3 needs the game's Box(-1, 1) action space (SB3 rescales others outside "
+                         f"the network), got low={low}, high={high}")
+    policy = model.policy
+    policy.set_training_mode(False)  # as SB3's own predict does
+    buffer = io.BytesIO()
+    # the torch.export-based exporter needs onnxscript, which the train extra does not install; the
+    # TorchScript exporter handles these MLPs exactly and only warns that it is legacy
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=DeprecationWarning)
+        torch.onnx.export(_deterministic_actor(policy), torch.zeros(1, obs_dim, device=policy.device), buffer,
+                          dynamo=False, opset_version=opset, input_names=["obs"], output_names=["actions"],
+                          dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}})
+    proto = export_metadata(onnx.load_from_string(buffer.getvalue()), **contract)
+    return save_onnx(proto, path)
+
+
+def _sb3_widths(observation_space, action_space) -> tuple[int, int]:
+    for name, space in (("observation", observation_space), ("action", action_space)):
+        if len(getattr(space, "shape", ()) or ()) != 1:
+            raise ValueError(f"SB3 model's {name} space must be a flat Box, got {space!r}")
+    return int(observation_space.shape[0]), int(action_space.shape[0])
+
+
+def _deterministic_actor(policy):
+    """A torch module computing ``policy``'s deterministic action, what torch.onnx.export traces:
+    ``_predict`` is the step every SB3 policy's ``predict`` runs between preprocessing and clipping."""
+    import torch
+
+    class DeterministicActor(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.policy = policy
+
+        def forward(self, obs):
+            return self.policy._predict(obs, deterministic=True)
+
+    return DeterministicActor()
+
+
+def _check_request(what: str, contract: dict, role: str, n_chasers: int, act_dim: int) -> None:
+    for name, wanted in (("role", role), ("n_chasers", n_chasers), ("act_dim", act_dim)):
+        if contract[name] != wanted:
+            raise ValueError(f"{what} is a policy for {name}={contract[name]!r}, but {name}={wanted!r} was "
+                             f"requested")
+
+
+class FilePolicy:
+    """Common part of file-backed policies: the contract attributes and the observation width check."""
+
+    def __init__(self, path: Path, contract: dict):
+        self.path = path
+        self.role, self.n_chasers, self.act_dim = contract["role"], contract["n_chasers"], contract["act_dim"]
+        self.frame, self.velocities, self.history = contract["frame"], contract["velocities"], contract["history"]
+        self.obs_dim = contract["obs_dim"]
+
+    def _observations(self, obs_batch) -> np.ndarray:
+        obs = np.atleast_2d(np.asarray(obs_batch, dtype=np.float32))
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"obs_batch must have shape (batch, {self.obs_dim}) for {self.path.name}, "
+                             f"got {np.shape(obs_batch)}")
+        return obs
+
+    def __repr__(self):
+        return (f"{type(self).__name__}({str(self.path)!r}, role={self.role!r}, n_chasers={self.n_chasers}, "
+                f"act_dim={self.act_dim}, frame={self.frame!r})")
+
+
+def onnx_session(model_bytes: bytes, intra_op_threads: int = 1):
+    """An onnxruntime CPU session; one intra-op thread by default, since a policy is called every step on
+    tiny batches where thread hand-offs cost more than they save."""
+    import onnxruntime as ort
+
+    check_count("intra_op_threads", intra_op_threads, minimum=1)
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = int(intra_op_threads)
+    options.inter_op_num_threads = 1
+    return ort.InferenceSession(model_bytes, options, providers=["CPUExecutionProvider"])
+
+
+class OnnxPolicy(FilePolicy):
+    """An ONNX export of this project (contract in its metadata, see the module docstring), run by onnxruntime."""
+
+    def __init__(self, path, model, role: str, n_chasers: int, act_dim: int, intra_op_threads: int = 1):
+        contract = read_metadata(model)
+        if contract is None:
+            raise ValueError(f"{path} carries no pb_pursuit metadata (keys {list(METADATA_KEYS)}): write them "
+                             f"with pb_pursuit.policies.files.export_metadata before saving")
+        _check_request(str(path), contract, role, n_chasers, act_dim)
+        super().__init__(Path(path), contract)
+        self.session = onnx_session(model.SerializeToString(), intra_op_threads)
+        inputs = [i.name for i in self.session.get_inputs()]
+        if len(inputs) != 1:
+            raise ValueError(f"{path} must have one input (the observations), has {inputs}")
+        self._input = self.session.get_inputs()[0].name
+        self._output = self.session.get_outputs()[0].name
+        self._check_widths()
+
+    def _check_widths(self) -> None:
+        declared = self.session.get_inputs()[0].shape
+        if len(declared) != 2 or (isinstance(declared[1], int) and declared[1] != self.obs_dim):
+            raise ValueError(f"{self.path} input {self._input!r} has shape {declared}, but its metadata says "
+                             f"obs_dim={self.obs_dim}")
+        width = self.session.run([self._output], {self._input: np.zeros((1, self.obs_dim), np.float32)})[0].shape
+        if width != (1, self.act_dim):
+            raise ValueError(f"{self.path} output {self._output!r} has shape {width} for one observation, but its "
+                             f"metadata says act_dim={self.act_dim}")
+
+    def act(self, obs_batch) -> np.ndarray:
+        actions = self.session.run([self._output], {self._input: self._observations(obs_batch)})[0]
+        return np.clip(actions, -1.0, 1.0).astype(np.float32, copy=False)
+
+
+class SB3Policy(FilePolicy):
+    """A stable-baselines3 model (.zip), acting deterministically on the CPU.
+
+    The zip records its spaces but not the observation options: ``frame`` (default "world"), ``velocities``
+    (False) and ``history`` (1) say which it was trained with (the game's defaults by default). The model is
+    rebuilt from the zip's policy class and weights, so any SB3 algorithm (PPO, A2C, SAC, TD3) loads without
+    naming it.
+    """
+
+    def __init__(self, path, role: str, n_chasers: int, act_dim: int, frame: str = "world",
+                 velocities: bool = False, history: int = 1):
+        from stable_baselines3.common.save_util import load_from_zip_file
+
+        data, params, _ = load_from_zip_file(path, device="cpu", print_system_info=False)
+        if not data or "policy_class" not in data or "policy" not in (params or {}):
+            raise ValueError(f"{path} is not a stable-baselines3 model (no policy class or weights in the zip)")
+        obs_dim, model_act_dim = _sb3_widths(data["observation_space"], data["action_space"])
+        try:
+            contract = check_contract(role, n_chasers, model_act_dim, frame, obs_dim, velocities, history)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
+        _check_request(str(path), contract, role, n_chasers, act_dim)
+        super().__init__(Path(path), contract)
+        policy_class, kwargs = data["policy_class"], dict(data.get("policy_kwargs", {}))
+        if "use_sde" in inspect.signature(policy_class).parameters:  # on-policy algorithms pass it apart
+            kwargs.setdefault("use_sde", data.get("use_sde", False))
+        self.policy = policy_class(data["observation_space"], data["action_space"], lambda _: 0.0, **kwargs)
+        self.policy.load_state_dict(params["policy"])
+        self.policy.set_training_mode(False)
+
+    def act(self, obs_batch) -> np.ndarray:
+        actions, _ = self.policy.predict(self._observations(obs_batch), deterministic=True)
+        return np.clip(actions, -1.0, 1.0).astype(np.float32, copy=False)

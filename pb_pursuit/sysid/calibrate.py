@@ -1,0 +1,153 @@
+"""Calibrating the simulator from a flight log (`pb-pursuit calibrate`): fit the log, then fly its commands
+again in the Simulator and correct the velocity-loop parameters until the replay's fit matches the log's.
+
+The simulator's attitude and motor loops add a lag of their own on top of its velocity reference model
+(`pb_pursuit.core.controller`), so the log's fitted gains and time constants are not yet its parameters. The
+logged commands are flown again in the Simulator (no latency) with candidate parameters, the replay is fitted
+exactly like the log, and the gains and time constants are corrected (a secant step) until the replay's fit
+matches the log's; the dead time left over is the latency the simulator must add (``action_delay``). The
+simulator's own lag is reported too.
+"""
+from __future__ import annotations
+
+import datetime
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from pb_pursuit.common.assets import urdf_path
+from pb_pursuit.core.arena import ArenaConfig
+from pb_pursuit.core.calibration import AXES, GROUP_PARAMS, GROUPS, Calibration
+from pb_pursuit.core.params import TelloParams
+from pb_pursuit.core.simulator import Simulator
+from pb_pursuit.sysid.fit import MIN_EXCITATION, fit_fopdt, fit_log
+from pb_pursuit.sysid.flight_log import FlightLog, make_log
+from pb_pursuit.sysid.measure import measure_response, yaw_of
+
+log = logging.getLogger(__name__)
+
+POOR_FIT = 0.8  # R2 below which calibrate warns that the axis is not first-order-plus-dead-time
+REPLAY_TOLERANCE = 0.01  # replay vs log mismatch of gain and tau that ends the loop: below what mocap noise leaves
+REPLAY_ITERATIONS = 5
+REPLAY_HZ = 240  # the replay changes commands at every physics substep, so their timing is kept to 4 ms
+REPLAY_ARENA = ArenaConfig(size=(60.0, 60.0, 30.0), target_position=(29.0, 29.0, 0.1))  # no walls in reach
+REPLAY_START = (0.0, 0.0, 15.0)
+
+
+def calibrate(flight: FlightLog, drone: str | None = None, urdf: str | Path | None = None,
+              log_name: str = "", smoothing_s: float = 0.15, progress=None) -> Calibration:
+    """Fit the log (one drone's rows; ``drone`` selects one in a shared log) and find the simulator parameters
+    that reproduce the fit (module docstring, step 3). ``urdf`` (default: the shipped ``tello.urdf``) supplies
+    every parameter the log does not excite and is recorded in the calibration; ``progress`` is called once per
+    fit or replay."""
+    flight = flight.of_drone(drone)
+    base = TelloParams.from_urdf(urdf)
+    response = measure_response(flight, smoothing_s=smoothing_s)
+    fits = fit_log(response)
+    if not fits:
+        raise ValueError(f"no axis of the log is excited: every command's std is below {MIN_EXCITATION}; fly "
+                         f"steps or chirps on at least one axis")
+    if progress:
+        progress()
+    groups = {g: [a for a in axes if a in fits] for g, axes in GROUPS.items()}
+    groups = {g: axes for g, axes in groups.items() if axes}
+    for name, fit in fits.items():
+        if fit.r2 < POOR_FIT:
+            log.warning("axis %s: the first-order-plus-dead-time model explains only R2 = %.2f of the response",
+                        name, fit.r2)
+    target = {g: _group_mean(fits, axes) for g, axes in groups.items()}
+    params = _replaced(base, {name: value for g in groups for name, value in zip(GROUP_PARAMS[g], target[g])})
+    yaw0 = float(yaw_of(flight.quat[:1])[0])
+    history = {}  # parameter name -> (value, replay's fitted value) of the previous replay, for the secant step
+    for iteration in range(REPLAY_ITERATIONS):
+        replay = measure_response(fly_commands(params, response.t, response.cmd, yaw0), dt=response.dt,
+                                  smoothing_s=smoothing_s)
+        replay_fits = {a: fit_fopdt(replay, AXES.index(a)) for a in fits}
+        if progress:
+            progress()
+        mismatch, changes = 0.0, {}
+        for g, axes in groups.items():
+            for name, wanted, got in zip(GROUP_PARAMS[g], target[g], _group_mean(replay_fits, axes)):
+                mismatch = max(mismatch, abs(wanted / got - 1))
+                changes[name] = _next_guess(getattr(params, name), got, wanted, history.get(name))
+                history[name] = (getattr(params, name), got)
+        log.debug("replay %d: %s misses the log's fit by %.2f%%", iteration + 1,
+                  {name: round(value, 4) for name, (value, _) in history.items()}, 100 * mismatch)
+        if mismatch < REPLAY_TOLERANCE or iteration == REPLAY_ITERATIONS - 1:
+            break
+        params = _replaced(params, changes)
+    if mismatch >= REPLAY_TOLERANCE:
+        log.warning("the simulator replay still misses the log's fit by %.1f%% after %d replays", 100 * mismatch,
+                    REPLAY_ITERATIONS)
+    lag = {a: replay_fits[a].dead_time for a in fits}
+    dead_time = {}
+    for a in fits:
+        dead_time[a] = fits[a].dead_time - lag[a]
+        if dead_time[a] < -0.5 * response.dt:
+            log.warning("axis %s responds %.3f s sooner than the simulator can (its own lag is %.3f s): its "
+                        "latency is taken as 0", a, -dead_time[a], lag[a])
+        dead_time[a] = max(dead_time[a], 0.0)
+    replay_signal = np.column_stack([replay.measured[:, AXES.index(a)] if a in fits
+                                     else np.full(len(replay.measured), np.nan) for a in AXES])
+    return Calibration(
+        params={name: float(getattr(params, name)) for g in groups for name in GROUP_PARAMS[g]},
+        action_delay=float(np.mean(list(dead_time.values()))), dead_time=dead_time, simulator_lag=lag,
+        fit={a: fits[a].summary() for a in fits}, log=log_name, drone=str(flight.drone[0]),
+        date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), urdf=_recorded_urdf(urdf),
+        response=response, axis_fits=fits, replay=replay_signal)
+
+
+def _recorded_urdf(urdf):
+    """How a calibration names its URDF: None for the shipped one (wherever the package is installed), else
+    the absolute path."""
+    if urdf is None:
+        return None
+    path = Path(urdf).resolve()
+    return None if path == urdf_path("tello.urdf").resolve() else str(path)
+
+
+def _next_guess(value, got, wanted, previous):
+    """The parameter value whose replay should give ``wanted``: a secant step through this replay and the
+    previous one, or, for the first, the proportional guess value * wanted / got."""
+    if previous is not None and abs(got - previous[1]) > 1e-9 * abs(got):
+        step = (wanted - got) * (value - previous[0]) / (got - previous[1])
+        return max(value + step, 0.5 * value)  # a noisy slope must not drive a gain or tau to zero
+    return value * wanted / got
+
+
+def _group_mean(fits, axes):
+    """(gain, tau) averaged over the fitted axes of a group."""
+    return tuple(float(np.mean([getattr(fits[a], key) for a in axes])) for key in ("gain", "tau"))
+
+
+def _replaced(params, changes):
+    try:
+        return params.replace(**changes)
+    except ValueError as exc:
+        raise ValueError(f"the fit gives simulator parameters TelloParams rejects: {exc} (a gain <= 0 means the "
+                         f"logged commands and the motion disagree in sign: check the log's frames)") from None
+
+
+def fly_commands(params: TelloParams, t, cmd, yaw0: float = 0.0) -> FlightLog:
+    """Fly the held commands (t (n,) s, cmd (n, 4)) in the Simulator with ``params`` and no latency, from
+    hover in a room too big to reach a wall, and log the flight at the ticks t like a runner would."""
+    t = np.asarray(t, dtype=float) - t[0]
+    cmd = np.asarray(cmd, dtype=float)
+    ticks = int(round(t[-1] * REPLAY_HZ)) + 1
+    held = np.searchsorted(t, np.arange(ticks) / REPLAY_HZ + 1e-6 / REPLAY_HZ, side="right") - 1
+    logged = np.rint(t * REPLAY_HZ).astype(int)  # the tick nearest each log row
+    is_logged = np.zeros(ticks, dtype=bool)
+    is_logged[logged] = True
+    pos, quat = np.empty((ticks, 3)), np.empty((ticks, 4))
+    with Simulator(1, physics="full", pyb_hz=REPLAY_HZ, ctrl_hz=REPLAY_HZ, params=params,
+                   arena=REPLAY_ARENA) as sim:
+        sim.reset([REPLAY_START], yaws=[yaw0])
+        for k in range(ticks):
+            if is_logged[k]:
+                state = sim.state
+                pos[k], quat[k] = state.pos[0], state.quat[0]
+            sim.step(cmd[held[k]][None])
+            if sim.contacts:
+                raise RuntimeError(f"the simulator replay touched {sim.contacts} at t = {k / REPLAY_HZ:.2f} s")
+    return make_log(t, np.zeros((len(t), 4), dtype=int), cmd, pos[logged], quat[logged])

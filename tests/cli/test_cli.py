@@ -1,0 +1,72 @@
+"""The command line: the demo's table, PNG and JSON; the benchmark's figures (not timed)."""
+import json
+
+import pytest
+
+from pb_pursuit.cli.bench import find_floor_script
+from pb_pursuit.cli import main
+
+
+def _floor_script():
+    try:
+        return find_floor_script()
+    except FileNotFoundError:
+        return None
+
+
+FLOOR = _floor_script()
+
+
+def test_demo_writes_plot_and_table(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path), "--json", str(tmp_path / "demo.json")]) == 0
+    png = (tmp_path / "trajectories.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20000
+    result = json.loads((tmp_path / "demo.json").read_text())
+    assert [row["drone"] for row in result["drones"]] == ["runner", "chaser_0", "chaser_1"]
+    for row in result["drones"]:
+        assert 0.95 < row["vmax [m/s]"] < 1.1  # the onboard controller holds vmax = 1 m/s
+        assert row["path [m]"] > 2.0
+    out = capsys.readouterr().out
+    assert "runner" in out and "contacts: none" in out
+
+
+@pytest.mark.skipif(FLOOR is None, reason="needs shared/bench/pybullet_floor.py (or $PB_PURSUIT_FLOOR)")
+def test_bench_reports_floor_simulator_and_their_ratio(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--drones", "2", "--physics", "drag", "--steps", "200", "--repeats", "1",
+                 "--floor", str(FLOOR), "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    # the run is the one asked for, against the floor script given
+    assert (result["drones"], result["physics"], result["pyb_hz"], result["ctrl_hz"]) == (2, "drag", 240, 48)
+    assert result["floor_script"] == str(FLOOR)
+    # every rate is a measurement, and the table shows the JSON's figures
+    rates = [result[k] for k in ("floor_ctrl_steps_per_s", "simulator_ctrl_steps_per_s", "env_steps_per_s")]
+    assert all(rate > 0 for rate in rates)
+    assert result["simulator_vs_floor"] == pytest.approx(rates[1] / rates[0], abs=2e-3)
+    assert result["env_vs_simulator"] == pytest.approx(rates[2] / rates[1], abs=2e-3)
+    printed = capsys.readouterr().out
+    for figure in rates + [f"{result['simulator_vs_floor']:.3f}", f"{result['env_vs_simulator']:.3f}",
+                           f"{result['env_vs_floor']:.3f}"]:
+        assert str(figure) in printed
+    assert "2 drones, physics=drag" in printed
+
+
+def test_the_command_line_offers_what_the_library_accepts():
+    from pb_pursuit import cli, game
+    from pb_pursuit.common.vocabulary import PHYSICS
+    from pb_pursuit.core import kernel
+
+    assert list(kernel.PHYSICS_FLAGS) == list(PHYSICS)
+    parser = cli.build_parser()
+    for name in ("demo", "view", "bench"):
+        physics = next(a for a in parser._subparsers._group_actions[0].choices[name]._actions if a.dest == "physics")
+        assert list(physics.choices) == list(PHYSICS)
+    view = parser._subparsers._group_actions[0].choices["view"]
+    scenario = next(a for a in view._actions if a.dest == "scenario")
+    assert sorted(scenario.choices) == sorted(game.SCENARIOS)
+
+
+def test_bench_with_a_missing_floor_script_names_it(tmp_path, capsys):
+    missing = tmp_path / "nope.py"
+    assert main(["bench", "--floor", str(missing), "--repeats", "1"]) == 2
+    assert "nope.py does not exist" in capsys.readouterr().out.replace("\n", "")

@@ -1,0 +1,128 @@
+"""atomic_write: a target is replaced whole or left as it was, and no temporary file outlives its block."""
+import json
+import threading
+
+import pytest
+
+from pb_pursuit.common.atomic_write import atomic_path, write_bytes, write_json, write_text
+
+
+def names(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_write_text_creates_the_folders_and_the_target_only(tmp_path):
+    target = tmp_path / "a" / "b" / "notes.txt"
+    assert write_text(target, "héllo\n") == target
+    assert target.read_text(encoding="utf-8") == "héllo\n"
+    assert names(target.parent) == ["notes.txt"]
+
+
+def test_an_existing_target_is_replaced(tmp_path):
+    target = tmp_path / "data.bin"
+    target.write_bytes(b"old contents, longer than the new ones")
+    with atomic_path(target) as temporary:
+        assert temporary != target and temporary.parent == target.parent
+        temporary.write_bytes(b"new")
+        assert target.read_bytes().startswith(b"old")  # nothing reaches the target before the block ends
+    assert target.read_bytes() == b"new"
+    assert names(tmp_path) == ["data.bin"]
+
+
+def test_a_failure_mid_write_keeps_the_old_target_and_removes_the_temporary_file(tmp_path):
+    target = tmp_path / "tello.yaml"
+    target.write_text("mass: 0.08\n")
+    with pytest.raises(RuntimeError, match="disk full"):
+        with atomic_path(target) as temporary:
+            temporary.write_text("mass: 0.0")  # half a file
+            raise RuntimeError("disk full")
+    assert target.read_text() == "mass: 0.08\n"
+    assert names(tmp_path) == ["tello.yaml"]
+
+
+def test_an_interrupted_first_write_leaves_no_file_at_all(tmp_path):
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_path(tmp_path / "log.csv") as temporary:
+            temporary.write_text("t,drone\n")
+            raise KeyboardInterrupt
+    assert names(tmp_path) == []
+
+
+def test_the_temporary_name_keeps_the_suffix_so_writers_that_choose_by_suffix_work(tmp_path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(2, 2))
+    fig.gca().plot([0, 1], [1, 0])
+    try:
+        for name, magic in (("plot.png", b"\x89PNG"), ("plot.pdf", b"%PDF")):
+            with atomic_path(tmp_path / name) as temporary:
+                assert temporary.suffix == (tmp_path / name).suffix and temporary.name != name
+                fig.savefig(temporary)  # no format= given: matplotlib reads it from the suffix
+            assert (tmp_path / name).read_bytes().startswith(magic)
+    finally:
+        plt.close(fig)
+    assert names(tmp_path) == ["plot.pdf", "plot.png"]
+
+
+def test_two_writers_of_one_target_get_distinct_temporary_files_and_the_last_rename_wins(tmp_path):
+    target = tmp_path / "result.json"
+    with atomic_path(target) as first:
+        first.write_text("first")
+        with atomic_path(target) as second:
+            assert second != first
+            second.write_text("second")
+        assert target.read_text() == "second" and first.read_text() == "first"
+    assert target.read_text() == "first"
+    assert names(tmp_path) == ["result.json"]
+
+
+def test_concurrent_writers_each_rename_a_whole_file(tmp_path):
+    target, n = tmp_path / "shared.txt", 8
+    contents = [f"writer {i} ".encode() * (5000 + 100 * i) for i in range(n)]
+    all_inside, errors = threading.Barrier(n), []
+
+    def writer(data):
+        try:
+            with atomic_path(target) as temporary:
+                temporary.write_bytes(data)
+                all_inside.wait(timeout=10)  # every writer has written its temporary file before any renames
+        except Exception as exc:  # noqa: BLE001 - collected and asserted below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=writer, args=(data,)) for data in contents]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert errors == []
+    assert target.read_bytes() in contents
+    assert names(tmp_path) == ["shared.txt"]
+
+
+def test_the_target_gets_the_mode_of_a_plainly_written_file(tmp_path):
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    assert write_bytes(tmp_path / "atomic.txt", b"x").stat().st_mode == plain.stat().st_mode
+
+
+def test_write_json_writes_indented_json_and_refuses_what_json_cannot_encode(tmp_path):
+    target = tmp_path / "out" / "summary.json"
+    data = {"outcome": "captured", "steps": 412, "distance [m]": 0.25, "rows": [{"a": 1}]}
+    write_json(target, data)
+    assert json.loads(target.read_text()) == data
+    assert target.read_text() == json.dumps(data, indent=2)
+    with pytest.raises(TypeError, match="not JSON serializable"):
+        write_json(target, {"bad": object()})
+    assert json.loads(target.read_text()) == data
+    assert names(target.parent) == ["summary.json"]
+
+
+def test_bad_targets_are_refused_before_any_file_is_made(tmp_path):
+    with pytest.raises(TypeError, match="target must be a str or os.PathLike.*None"):
+        with atomic_path(None):
+            pass
+    with pytest.raises(ValueError, match="target must be a file path, got the folder"):
+        write_text(tmp_path, "x")
+    assert names(tmp_path) == []
