@@ -25,7 +25,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from pb_pursuit.sysid.calibrate import REPLAY_ITERATIONS, calibrate  # here: the command line starts without PyBullet
+    from pb_pursuit.sysid.calibrate import (  # here: the command line starts without PyBullet
+        REPLAY_ITERATIONS,
+        calibrate,
+    )
     from pb_pursuit.sysid.flight_log import read_log
     from pb_pursuit.sysid.plots import plot_calibration
 

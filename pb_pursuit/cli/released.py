@@ -121,7 +121,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    with progress(f"released {args.role}, {len(args.axes)} axis conventions", len(args.axes) * args.episodes) as advance:
+    description = f"released {args.role}, {len(args.axes)} axis conventions"
+    with progress(description, len(args.axes) * args.episodes) as advance:
         rows = sweep(args.role, axes=args.axes, episodes=args.episodes, seed=args.seed, progress=advance)
     table_rows = [{**{k: v for k, v in r.items() if k != "outcomes"},
                    "outcomes": ", ".join(f"{o} {n}" for o, n in Counter(r["outcomes"]).most_common())} for r in rows]

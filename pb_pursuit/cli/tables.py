@@ -7,8 +7,8 @@ from rich.table import Table
 
 def results_table(title: str, rows: list[dict]) -> Table:
     """A rich Table titled ``title`` with a column per key of ``rows[0]`` (columns holding any number
-    right-aligned, text left-aligned) and a line per row; floats are shown to 3 decimals. Title, keys and values are shown as
-    written, never read as rich markup (``[s]`` is a unit, not strike-through)."""
+    right-aligned, text left-aligned) and a line per row; floats are shown to 3 decimals. Title, keys and values
+    are shown as written, never read as rich markup (``[s]`` is a unit, not strike-through)."""
     if not isinstance(rows, (list, tuple)) or not rows or not all(isinstance(row, dict) for row in rows):
         raise ValueError(f"rows must be a non-empty list of dicts, got {rows!r}")
     keys = list(rows[0])

@@ -5,6 +5,7 @@ A bool is not a count (``n_chasers=True`` is refused, although ``True == 1``) an
 """
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -41,7 +42,7 @@ def check_choice(name: str, value, choices) -> object:
 def check_positive(name: str, value) -> float:
     """``value`` as a float; ValueError unless it is a finite number > 0 (a bool is not a number)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.floating, np.integer)) \
-            or not np.isfinite(value) or value <= 0:
+            or not math.isfinite(float(value)) or value <= 0:
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
     return float(value)
 

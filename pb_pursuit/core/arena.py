@@ -1,4 +1,5 @@
-"""The room the drones fly in, as configuration: a box of floor, four walls and ceiling, origin at the floor's centre."""
+"""The room the drones fly in, as configuration: a box of floor, four walls and ceiling, origin at the floor's
+centre."""
 from __future__ import annotations
 
 import dataclasses

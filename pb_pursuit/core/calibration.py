@@ -11,7 +11,9 @@ that `TelloParams.from_calibration` rebuilds the same drone.
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -77,7 +79,7 @@ def write_calibration(calibration: Calibration, path: str | Path) -> Path:
     return write_text(path, header + yaml.safe_dump(calibration.to_dict(), sort_keys=False))
 
 
-def read_calibration(path: str | Path) -> Calibration:
+def read_calibration(path: str | os.PathLike) -> Calibration:
     """Read a calibration YAML; unknown keys, unknown TelloParams fields or missing entries raise ValueError.
     A YAML without ``urdf`` (written before it was recorded) was laid on the shipped URDF; a relative ``urdf``
     is taken from the YAML's folder."""
@@ -122,7 +124,7 @@ def _check_keys(mapping, allowed, required, where):
         raise ValueError(f"{where}: missing key(s) {missing}")
 
 
-def _plain(value):
+def _plain(value) -> Any:
     if isinstance(value, dict):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, (np.floating, float)):

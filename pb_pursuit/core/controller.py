@@ -120,9 +120,12 @@ def velocity_controller(p, rot, vel, omega_body, cmd, memory, dt, gravity, rpm_c
     b20, b21, b22 = b20 / n2, b21 / n2, b22 / n2
     b10, b11, b12 = b21 * b32 - b22 * b31, b22 * b30 - b20 * b32, b20 * b31 - b21 * b30
     # e_R = 0.5 vee(R_des^T R - R^T R_des), with R_des = [b1 b2 b3] and R = [r1 r2 r3] by columns
-    e_r0 = 0.5 * (b30 * rot[0, 1] + b31 * rot[1, 1] + b32 * rot[2, 1] - rot[0, 2] * b20 - rot[1, 2] * b21 - rot[2, 2] * b22)
-    e_r1 = 0.5 * (b10 * rot[0, 2] + b11 * rot[1, 2] + b12 * rot[2, 2] - rot[0, 0] * b30 - rot[1, 0] * b31 - rot[2, 0] * b32)
-    e_r2 = 0.5 * (b20 * rot[0, 0] + b21 * rot[1, 0] + b22 * rot[2, 0] - rot[0, 1] * b10 - rot[1, 1] * b11 - rot[2, 1] * b12)
+    e_r0 = 0.5 * (b30 * rot[0, 1] + b31 * rot[1, 1] + b32 * rot[2, 1]
+                  - rot[0, 2] * b20 - rot[1, 2] * b21 - rot[2, 2] * b22)
+    e_r1 = 0.5 * (b10 * rot[0, 2] + b11 * rot[1, 2] + b12 * rot[2, 2]
+                  - rot[0, 0] * b30 - rot[1, 0] * b31 - rot[2, 0] * b32)
+    e_r2 = 0.5 * (b20 * rot[0, 0] + b21 * rot[1, 0] + b22 * rot[2, 0]
+                  - rot[0, 1] * b10 - rot[1, 1] * b11 - rot[2, 1] * b12)
 
     w0, w1, w2 = omega_body[0], omega_body[1], omega_body[2]
     wd0, wd1, wd2 = -p[ATT_GAIN] * e_r0, -p[ATT_GAIN] * e_r1, -p[ATT_GAIN] * e_r2 + memory[REF_YAW_RATE]

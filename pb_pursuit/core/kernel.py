@@ -17,7 +17,7 @@ from pb_pursuit.core.params import COLUMNS
 
 DRAG, DOWNWASH, GROUND, CONTROLLER = 1, 2, 4, 8
 # the kernel flags of each physics model that `pb_pursuit.common.vocabulary.PHYSICS` names
-PHYSICS_FLAGS = dict(zip(PHYSICS, (0, DRAG, DOWNWASH, GROUND, DRAG | DOWNWASH | GROUND)))
+PHYSICS_FLAGS: dict[str, int] = dict(zip(PHYSICS, (0, DRAG, DOWNWASH, GROUND, DRAG | DOWNWASH | GROUND)))
 
 # Columns of a drone's state row: position (3), quaternion xyzw (4), world velocity (3), world angular velocity (3).
 POS, QUAT, VEL, ANG = 0, 3, 7, 10

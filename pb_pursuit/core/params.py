@@ -92,7 +92,7 @@ class TelloParams:
             raise ValueError(f"TelloParams: thrust-to-weight {self.thrust_to_weight:.2f} cannot hover (needs > 1)")
 
     @classmethod
-    def from_urdf(cls, path: str | Path | None = None) -> "TelloParams":
+    def from_urdf(cls, path: str | os.PathLike | None = None) -> TelloParams:
         """Read a Tello URDF (default: the shipped ``tello.urdf``); every value is looked up by name."""
         path = Path(path) if path is not None else urdf_path("tello.urdf")
         root = ET.parse(path).getroot()
@@ -103,26 +103,25 @@ class TelloParams:
         if missing:
             raise ValueError(f"{path}: <properties> lacks {', '.join(missing)}")
         base = _find(root, "link", "base_link", path)
-        inertia = base.find("inertial/inertia")
-        collider = base.find("collision/geometry/box")
-        if inertia is None or collider is None or base.find("inertial/mass") is None:
+        if base.find("inertial/inertia") is None or base.find("collision/geometry/box") is None \
+                or base.find("inertial/mass") is None:
             raise ValueError(f"{path}: base_link needs <inertial><mass/><inertia/></inertial> and a box <collision>")
         motor_xy = []
         for k in range(4):
-            origin = _find(root, "joint", f"prop{k}", path).find("origin")
-            x, y, _ = (float(v) for v in origin.get("xyz").split())
+            x, y, _ = (float(v) for v in _attribute(_find(root, "joint", f"prop{k}", path), "origin", "xyz",
+                                                    path).split())
             motor_xy.append((x, y))
+        inertia = {axis: float(_attribute(base, "inertial/inertia", axis, path)) for axis in ("ixx", "iyy", "izz")}
         return cls(
-            mass=float(base.find("inertial/mass").get("value")),
-            ixx=float(inertia.get("ixx")), iyy=float(inertia.get("iyy")), izz=float(inertia.get("izz")),
-            motor_xy=tuple(motor_xy),
-            spin=tuple(float(s) for s in values["spin"].split()),
-            collider_half_extents=tuple(0.5 * float(v) for v in collider.get("size").split()),
-            **{name: float(values[name]) for name in _PROPERTY_NAMES},
+            mass=float(_attribute(base, "inertial/mass", "value", path)), **inertia, motor_xy=tuple(motor_xy),
+            spin=tuple(float(s) for s in str(values["spin"]).split()),
+            collider_half_extents=tuple(0.5 * float(v) for v in _attribute(base, "collision/geometry/box", "size",
+                                                                             path).split()),
+            **{name: float(str(values[name])) for name in _PROPERTY_NAMES},
         )
 
     @classmethod
-    def from_calibration(cls, path: str | Path, urdf: str | Path | None = None) -> "TelloParams":
+    def from_calibration(cls, path: str | os.PathLike, urdf: str | os.PathLike | None = None) -> TelloParams:
         """The fields a `pb-pursuit calibrate` YAML fitted, on top of the URDF it was calibrated against (the one
         it records; the shipped ``tello.urdf`` if it records none) or of ``urdf`` where given. Unknown keys in
         the YAML, or a recorded URDF that no longer exists, raise ValueError."""
@@ -134,11 +133,12 @@ class TelloParams:
                                  f"urdf= (its new path) to TelloParams.from_calibration")
         return cls.from_urdf(urdf).replace(**calibration.params)
 
-    def replace(self, **changes) -> "TelloParams":
+    def replace(self, **changes) -> TelloParams:
         """A copy with some fields changed (validated like the original)."""
         unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
         if unknown:
-            raise ValueError(f"unknown TelloParams field(s) {unknown}; known: {[f.name for f in dataclasses.fields(self)]}")
+            known = [f.name for f in dataclasses.fields(self)]
+            raise ValueError(f"unknown TelloParams field(s) {unknown}; known: {known}")
         return dataclasses.replace(self, **changes)
 
     @property
@@ -200,6 +200,15 @@ def per_drone_params(spec, n_drones: int) -> list:
         raise ValueError(f"params must be None, a TelloParams, the path of a calibration YAML or a list of "
                          f"{n_drones} TelloParams, got {spec!r}")
     return params
+
+
+def _attribute(element, child: str, name: str, path) -> str:
+    """Attribute ``name`` of the element at ``child`` below ``element``; ValueError naming the file if absent."""
+    found = element.find(child)
+    value = None if found is None else found.get(name)
+    if value is None:
+        raise ValueError(f"{path}: <{element.tag} name={element.get('name')!r}> lacks <{child} {name}=...>")
+    return value
 
 
 def _find(root, tag, name, path):

@@ -292,7 +292,7 @@ class Simulator:
     def _record_contacts(self, touching):
         labels = self._labels
         for point in touching:
-            a, b = labels.get(point[1]), labels.get(point[2])
+            a, b = labels[point[1]], labels[point[2]]  # every body in the world has a label
             if isinstance(a, str) and isinstance(b, str):
                 continue
             if isinstance(a, str):
@@ -329,7 +329,9 @@ class Simulator:
 
     @property
     def client(self) -> int:
-        """The PyBullet physics client id (for rendering)."""
+        """The PyBullet physics client id (for rendering); RuntimeError once the simulator is closed."""
+        if self._client is None:
+            raise RuntimeError("the simulator is closed: it has no PyBullet client any more")
         return self._client
 
     def render(self, camera=None) -> np.ndarray:

@@ -10,7 +10,8 @@
 Each chaser of each arena is one entry of the VecEnv: entry ``a * N + i`` is chaser i of arena a, so
 ``num_envs = n_arenas * n_chasers``. The runner of every arena is flown by a frozen ``runner_policy`` (a spec
 for `pb_pursuit.policies.load`, or an object with ``act`` and ``frame``), which sees its observation in its
-own frame. Arenas are split over ``n_workers`` processes (1: all in this process; `pb_pursuit.envs.workers`), each arena a
+own frame. Arenas are split over ``n_workers`` processes (1: all in this process; `pb_pursuit.envs.workers`),
+each arena a
 `pb_pursuit.envs.pursuit_evasion.PursuitEvasionEnv` with its own PyBullet client.
 
 Observation, action and reward of an entry are those of ``chaser_i`` in the game. An arena's entries are

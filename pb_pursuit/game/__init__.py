@@ -8,8 +8,17 @@ from pb_pursuit.common.vocabulary import ACT_DIMS, FRAMES, OBSTACLES, OUTCOMES, 
 from pb_pursuit.game.config import GameConfig
 from pb_pursuit.game.observations import FrameHistory, ObservationLayout
 from pb_pursuit.game.referee import Referee, StepResult
-from pb_pursuit.game.scenarios import (PAPER_TEST_NOISE, PAPER_TEST_RUNNER, PAPER_TEST_SHIFT, PAPER_TEST_TARGET,
-                                       SCENARIOS, Spawn, paper_test_spawn, random_spawn, scenario_spawner)
+from pb_pursuit.game.scenarios import (
+                                       PAPER_TEST_NOISE,
+                                       PAPER_TEST_RUNNER,
+                                       PAPER_TEST_SHIFT,
+                                       PAPER_TEST_TARGET,
+                                       SCENARIOS,
+                                       Spawn,
+                                       paper_test_spawn,
+                                       random_spawn,
+                                       scenario_spawner,
+)
 
 __all__ = ["ACT_DIMS", "FRAMES", "OBSTACLES", "OUTCOMES", "PAPER_TEST_NOISE", "PAPER_TEST_RUNNER",
            "PAPER_TEST_SHIFT", "PAPER_TEST_TARGET", "ROLES", "SCENARIOS", "FrameHistory", "GameConfig",

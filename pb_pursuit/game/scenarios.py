@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from collections.abc import Callable
+from typing import cast
 
 import numpy as np
 
@@ -71,7 +72,7 @@ SCENARIOS: dict[str, Callable[[np.random.Generator, GameConfig], Spawn]] = {
 def scenario_spawner(scenario) -> Callable[[np.random.Generator, GameConfig], Spawn]:
     """A scenario name from SCENARIOS or a callable (rng, config) -> Spawn (the custom-spawn hook)."""
     if callable(scenario):
-        return scenario
+        return cast(Callable[[np.random.Generator, GameConfig], Spawn], scenario)
     if scenario not in SCENARIOS:
         raise ValueError(f"scenario must be one of {sorted(SCENARIOS)} or a callable (rng, config) -> Spawn, "
                          f"got {scenario!r}")

@@ -8,8 +8,10 @@
 | action_delay [s] | each command reaches the drone this long after it is sent, quantised to physics substeps |
 | action_jitter [s] | per episode and drone, the delay is drawn uniformly in action_delay +- action_jitter |
 | obs_delay [s] | observations show the world as it was this long ago (stale motion capture), interpolated |
-| drop_prob | each command is lost for each drone with this probability; the last one that arrived stays in force, and before any command has arrived the drone hovers |
-| action_repeat | the policy acts every k control steps (a policy rate of ctrl_hz / k); each env step flies k control steps |
+| drop_prob | each command is lost for each drone with this probability; the last one that arrived stays in |
+| | force, and before any command has arrived the drone hovers |
+| action_repeat | the policy acts every k control steps (a policy rate of ctrl_hz / k); each env step flies k |
+| | control steps |
 
 Only observations are delayed: the ground truth in ``info`` never is.
 """
@@ -60,7 +62,7 @@ class Latency:
             raise ValueError(f"latency action_repeat must be an integer >= 1, got {self.action_repeat!r}")
 
     @classmethod
-    def from_spec(cls, spec) -> "Latency":
+    def from_spec(cls, spec) -> Latency:
         """``spec``: None or "none", "tello", a dict of fields (optionally with ``"preset"`` to start from and
         ``"calibration"``, the YAML that `pb-pursuit calibrate` wrote, whose dead time becomes action_delay),
         a path to a YAML file holding such a dict (optionally under a ``latency:`` key), or a Latency."""

@@ -3,9 +3,10 @@ command latency and drops, stale and noisy observations (see `pb_pursuit.perturb
 `pb_pursuit.perturb.latency` for the settings).
 
 The env calls, each episode, `begin` (before `Simulator.reset`) and `started` (after it), and after each control
-step `advance_gusts` (where ``gusty``) and `after_step` (where ``keeps_history``); `observe` gives the positions, velocities and yaws its observations are built
-from. The ground truth the env reports in ``info`` is never touched. Draws come from this object's own
-generator, seeded by the env's ``reset(seed=...)``: same seed, same draws.
+step `advance_gusts` (where ``gusty``) and `after_step` (where ``keeps_history``); `observe` gives the positions,
+velocities and yaws its observations are built from. The ground truth the env reports in ``info`` is never
+touched. Draws come from this object's own generator, seeded by the env's ``reset(seed=...)``: same seed, same
+draws.
 """
 from __future__ import annotations
 

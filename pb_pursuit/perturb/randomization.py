@@ -151,7 +151,7 @@ class Randomization:
     laws: tuple = ()
 
     @classmethod
-    def from_spec(cls, spec, nominal: TelloParams | None = None) -> "Randomization":
+    def from_spec(cls, spec, nominal: TelloParams | None = None) -> Randomization:
         """``spec``: None or "none" (nothing randomised), "tello", a dict of laws, a path to a YAML file holding
         such a dict (optionally under a ``randomization:`` key), or a Randomization. Ranges are checked
         against ``nominal`` (default the shipped Tello)."""
@@ -172,7 +172,7 @@ class Randomization:
     def names(self) -> tuple:
         return tuple(law.name for law in self.laws)
 
-    def sample(self, rng: np.random.Generator, nominal: list) -> "Draw":
+    def sample(self, rng: np.random.Generator, nominal: list) -> Draw:
         """One episode: per drone, the randomised TelloParams and the sensor/gust values."""
         n = len(nominal)
         changes = [{} for _ in range(n)]

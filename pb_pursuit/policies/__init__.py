@@ -21,8 +21,15 @@ from pathlib import Path
 
 from pb_pursuit.common.vocabulary import ROLES
 from pb_pursuit.policies import files as policy_files
-from pb_pursuit.policies.baselines import (BUILT_IN, BUILT_IN_ROLES, APFRunner, PIDChaser, Policy, RandomPolicy,
-                                           StraightRunner)
+from pb_pursuit.policies.baselines import (
+    BUILT_IN,
+    BUILT_IN_ROLES,
+    APFRunner,
+    PIDChaser,
+    Policy,
+    RandomPolicy,
+    StraightRunner,
+)
 from pb_pursuit.policies.released import ReleasedPolicy, is_ml_agents
 
 __all__ = ["BUILT_IN", "BUILT_IN_ROLES", "APFRunner", "PIDChaser", "Policy", "RandomPolicy", "ReleasedPolicy",

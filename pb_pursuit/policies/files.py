@@ -123,7 +123,8 @@ def export_sb3(model, path, role: str, n_chasers: int, frame: str, velocities: b
     # TorchScript exporter handles these MLPs exactly and only warns that it is legacy
     with torch.no_grad(), warnings.catch_warnings():
         warnings.filterwarnings("ignore", category=DeprecationWarning)
-        torch.onnx.export(_deterministic_actor(policy), torch.zeros(1, obs_dim, device=policy.device), buffer,
+        torch.onnx.export(_deterministic_actor(policy), (torch.zeros(1, obs_dim, device=policy.device),),
+                          buffer,  # pyright: ignore[reportArgumentType]  (a file object is accepted)
                           dynamo=False, opset_version=opset, input_names=["obs"], output_names=["actions"],
                           dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}})
     proto = export_metadata(onnx.load_from_string(buffer.getvalue()), **contract)
@@ -216,13 +217,14 @@ class OnnxPolicy(FilePolicy):
         if len(declared) != 2 or (isinstance(declared[1], int) and declared[1] != self.obs_dim):
             raise ValueError(f"{self.path} input {self._input!r} has shape {declared}, but its metadata says "
                              f"obs_dim={self.obs_dim}")
-        width = self.session.run([self._output], {self._input: np.zeros((1, self.obs_dim), np.float32)})[0].shape
+        probe = np.zeros((1, self.obs_dim), np.float32)
+        width = np.shape(np.asarray(self.session.run([self._output], {self._input: probe})[0]))
         if width != (1, self.act_dim):
             raise ValueError(f"{self.path} output {self._output!r} has shape {width} for one observation, but its "
                              f"metadata says act_dim={self.act_dim}")
 
     def act(self, obs_batch) -> np.ndarray:
-        actions = self.session.run([self._output], {self._input: self._observations(obs_batch)})[0]
+        actions = np.asarray(self.session.run([self._output], {self._input: self._observations(obs_batch)})[0])
         return np.clip(actions, -1.0, 1.0).astype(np.float32, copy=False)
 
 

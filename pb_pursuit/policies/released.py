@@ -193,7 +193,7 @@ class ReleasedPolicy:
         obs = self.released_observations(obs_batch)
         noise = (np.zeros((len(obs), 3), np.float32) if self.deterministic
                  else self.rng.standard_normal((len(obs), 3), dtype=np.float32))
-        return self.session.run([ML_AGENTS_OUTPUT], {ML_AGENTS_INPUT: obs, NOISE_INPUT: noise})[0]
+        return np.asarray(self.session.run([ML_AGENTS_OUTPUT], {ML_AGENTS_INPUT: obs, NOISE_INPUT: noise})[0])
 
     def act(self, obs_batch) -> np.ndarray:
         return self.game_actions(self.released_actions(obs_batch))

@@ -23,8 +23,17 @@ The result is written as a YAML (`pb_pursuit.core.calibration`, the file's schem
 `TelloParams.from_calibration` and the latency settings read, with a plot of measured vs fitted response beside
 it. Modules: `flight_log` (the CSV format), `measure` (step 1), `fit` (step 2), `calibrate` (step 3), `plots`.
 """
-from pb_pursuit.core.calibration import (AXES, CALIBRATED_FIELDS, GROUP_PARAMS, GROUPS, UNITS, Calibration,
-                                         read_calibration, read_dead_time, write_calibration)
+from pb_pursuit.core.calibration import (
+                                         AXES,
+                                         CALIBRATED_FIELDS,
+                                         GROUP_PARAMS,
+                                         GROUPS,
+                                         UNITS,
+                                         Calibration,
+                                         read_calibration,
+                                         read_dead_time,
+                                         write_calibration,
+)
 from pb_pursuit.sysid.calibrate import REPLAY_ITERATIONS, calibrate, fly_commands
 from pb_pursuit.sysid.fit import AxisFit, fit_fopdt, fit_log
 from pb_pursuit.sysid.flight_log import FlightLog, make_log, read_log, write_log

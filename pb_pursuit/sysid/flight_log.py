@@ -7,8 +7,10 @@ any order; extra columns are kept out of the way and ignored):
 | --- | --- | --- |
 | t | s | time of the tick, strictly increasing per drone (any origin) |
 | drone | text | drone id (a name or number); several drones may share one file, rows interleaved |
-| rc_a, rc_b, rc_c, rc_d | int in [-100, 100] | the Tello SDK ``rc a b c d`` sent at t: a roll (+ right), b pitch (+ forward), c throttle (+ up), d yaw (+ clockwise seen from above) |
-| cmd_vx, cmd_vy, cmd_vz | m/s | the velocity the flight stack meant by it, body yaw frame FLU (x forward, y left, z up) |
+| rc_a, rc_b, rc_c, rc_d | int in [-100, 100] | the Tello SDK ``rc a b c d`` sent at t: a roll (+ right), |
+| | | b pitch (+ forward), c throttle (+ up), d yaw (+ clockwise seen from above) |
+| cmd_vx, cmd_vy, cmd_vz | m/s | the velocity the flight stack meant by it, body yaw frame FLU |
+| | | (x forward, y left, z up) |
 | cmd_yaw_rate | rad/s | the yaw rate it meant, + counter-clockwise seen from above (Z up) |
 | x, y, z | m | the mocap position at t, world frame, Z up |
 | qx, qy, qz, qw | | the mocap attitude at t, unit quaternion xyzw, body FLU to world |
@@ -65,7 +67,7 @@ class FlightLog:
         _, first = np.unique(self.drone, return_index=True)
         return [str(self.drone[i]) for i in sorted(first)]
 
-    def of_drone(self, drone: str | None = None) -> "FlightLog":
+    def of_drone(self, drone: str | None = None) -> FlightLog:
         """The rows of one drone; ``drone=None`` is allowed when the log holds only one."""
         ids = self.drones
         if drone is None:

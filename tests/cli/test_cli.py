@@ -3,8 +3,8 @@ import json
 
 import pytest
 
-from pb_pursuit.cli.bench import find_floor_script
 from pb_pursuit.cli import main
+from pb_pursuit.cli.bench import find_floor_script
 
 
 def _floor_script():

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pybullet as p
 import pytest
-
 from conftest import fly
+
 from pb_pursuit.core.params import GRAVITY
 
 HOVER_AT_1M = [[0.0, 0.0, 1.0]]

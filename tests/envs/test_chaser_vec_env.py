@@ -1,11 +1,11 @@
 """The SB3 chaser team view: entries are chasers, parameter sharing, auto-reset, seeding across workers."""
+import gymnasium as gym
 import numpy as np
 import pybullet
 import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_checker import check_env
 
-import gymnasium as gym
 from pb_pursuit import game
 from pb_pursuit.envs.chaser_vec_env import ChaserVecEnv
 from pb_pursuit.pursuit_evasion_v0 import PursuitEvasionEnv
@@ -67,7 +67,7 @@ def test_rewards_and_the_runner_match_the_game(make_venv):
 def test_arena_end_resets_and_reports_the_outcome(make_venv):
     venv = make_venv(n_arenas=2, n_chasers=1, runner_policy="straight", max_steps=30, seed=0)
     venv.reset()
-    for step in range(30):
+    for _ in range(30):
         obs, rewards, dones, infos = venv.step(np.zeros((2, 4), dtype=np.float32))
         if dones.all():
             break

@@ -10,8 +10,8 @@ from pettingzoo.test.render_test import collect_render_results
 from pupil_apriltags import Detector
 
 from pb_pursuit import game, pursuit_evasion_v0
-from pb_pursuit.core.camera import Camera
 from pb_pursuit.cli import main
+from pb_pursuit.core.camera import Camera
 
 SMALL = Camera.overlooking(width=160, height=120)
 HIDDEN = [[-2.3, -2.0, 0.3], [-2.0, -2.3, 0.3]]  # below the default camera's view

@@ -188,7 +188,8 @@ def test_paper_test_geometry_is_inside_the_room():
     # the paper's fixed test: target [1.0, 3.5, 0.5], runner [1.0, 0.0, 0.2]; only shifted, so 3.5 m apart (in y)
     offset = spawn.target - (game.PAPER_TEST_RUNNER + game.PAPER_TEST_SHIFT)
     assert offset == pytest.approx([0.0, 3.5, 0.3])
-    assert np.linalg.norm(spawn.runner - (game.PAPER_TEST_RUNNER + game.PAPER_TEST_SHIFT)) <= game.PAPER_TEST_NOISE + 1e-9
+    runner = game.PAPER_TEST_RUNNER + game.PAPER_TEST_SHIFT
+    assert np.linalg.norm(spawn.runner - runner) <= game.PAPER_TEST_NOISE + 1e-9
     assert cfg.arena.contains(spawn.target, 0.1) and cfg.arena.contains(spawn.runner, 0.1)
 
 

@@ -5,8 +5,8 @@ import pytest
 import yaml
 
 from pb_pursuit import TelloParams, pursuit_evasion_v0
-from pb_pursuit.envs.chaser_vec_env import ChaserVecEnv
 from pb_pursuit.core.params import GRAVITY
+from pb_pursuit.envs.chaser_vec_env import ChaserVecEnv
 from pb_pursuit.envs.wrappers import domain_randomization, latency_injection
 
 NOMINAL = TelloParams.from_urdf()

@@ -14,7 +14,8 @@ def nominal():
 
 def test_each_law_kind_draws_inside_its_range(nominal):
     spec = {"mass": {"rel": 0.2}, "motor_tau": {"range": [0.02, 0.08]},
-            "kf": {"rel_normal": 0.05, "bounds": [0.9, 1.1]}, "obs_noise": {"normal": [0.005, 0.002], "bounds": [0, 0.02]},
+            "kf": {"rel_normal": 0.05, "bounds": [0.9, 1.1]},
+            "obs_noise": {"normal": [0.005, 0.002], "bounds": [0, 0.02]},
             "inertia": {"rel": 0.1}}
     rnd = Randomization.from_spec(spec, nominal)
     draws = [rnd.sample(np.random.default_rng(s), [nominal] * 4) for s in range(50)]

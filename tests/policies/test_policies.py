@@ -14,7 +14,6 @@ from pb_pursuit.policies import released as ams_drl_released
 from pb_pursuit.policies.released import ReleasedPolicy
 
 
-
 def _released(role):
     try:
         return ams_drl_released.find_released(role)

@@ -10,11 +10,11 @@ import pytest
 import yaml
 
 from pb_pursuit import Simulator, TelloParams, sysid
-from pb_pursuit.sysid import flight_log
-from pb_pursuit.common.assets import urdf_path
 from pb_pursuit.cli import main
+from pb_pursuit.common.assets import urdf_path
 from pb_pursuit.perturb.latency import Latency
 from pb_pursuit.perturb.perturbations import Perturbations
+from pb_pursuit.sysid import flight_log
 
 LOG_HZ, SIM_HZ = 48, 240  # the runner logs and commands at 48 Hz; the simulator takes commands every substep
 
