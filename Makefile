@@ -1,12 +1,12 @@
-# `make run`: build .venv and run the main job headless; `make test`: build .venv and run the test suite.
+# `make run`: build .venv and run the main job headless; `make test`: build .venv, lint, then run the test suite.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench clean
+.PHONY: run test lint bench clean
 
-$(STAMP): setup.py
+$(STAMP): pyproject.toml setup.py
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip setuptools wheel
 	# torch first, pinned to the CPU build on this project's machines: a bare requirement pulls CUDA (GBs)
@@ -17,7 +17,13 @@ $(STAMP): setup.py
 run: $(STAMP)
 	$(BIN)/pb-pursuit demo --out runs/demo
 
-test: $(STAMP)
+# ruff on the whole tree, pyright on the lower layers (pyproject.toml says which), the layer contract
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/pyright
+	$(BIN)/python -m pytest -q tests/test_layers.py
+
+test: lint
 	$(BIN)/python -m pytest -q tests
 
 bench: $(STAMP)
