@@ -55,6 +55,51 @@ def _clip(x, lo, hi):
     return min(max(x, lo), hi)
 
 
+@numba.njit(cache=True, inline="always")
+def _advance_reference(p, memory, vx, vy, vz, yaw_rate, cy, sy, a_max, dt):
+    """One step of the first-order reference model (exactly discretised) towards the commanded velocity,
+    rotated from the yaw frame to the world; its horizontal acceleration is held within the tilt limit
+    ``a_max``. Updates the reference in ``memory``; returns its acceleration (world, 3) and yaw acceleration."""
+    k_xy, k_z = p[VEL_GAIN_XY], p[VEL_GAIN_Z]
+    alpha_xy = (1.0 - math.exp(-dt / p[VEL_TAU_XY])) / dt
+    alpha_z = (1.0 - math.exp(-dt / p[VEL_TAU_Z])) / dt
+    alpha_yaw = (1.0 - math.exp(-dt / p[VEL_TAU_YAW])) / dt
+    ar0 = alpha_xy * (k_xy * (cy * vx - sy * vy) - memory[REF_VEL])
+    ar1 = alpha_xy * (k_xy * (sy * vx + cy * vy) - memory[REF_VEL + 1])
+    ar2 = alpha_z * (k_z * vz - memory[REF_VEL + 2])
+    ar_xy = math.sqrt(ar0 * ar0 + ar1 * ar1)
+    if ar_xy > a_max:
+        ar0 *= a_max / ar_xy
+        ar1 *= a_max / ar_xy
+    yaw_accel = alpha_yaw * (p[VEL_GAIN_YAW] * yaw_rate - memory[REF_YAW_RATE])
+    memory[REF_VEL] += ar0 * dt
+    memory[REF_VEL + 1] += ar1 * dt
+    memory[REF_VEL + 2] += ar2 * dt
+    memory[REF_YAW_RATE] += yaw_accel * dt
+    return ar0, ar1, ar2, yaw_accel
+
+
+@numba.njit(cache=True, inline="always")
+def _attitude_error(rot, f0, f1, f2, cy, sy):
+    """The SO(3) attitude error e_R (Lee et al. 2010) between ``rot`` and the desired attitude: thrust axis
+    along the force (f0, f1, f2), heading (cos yaw, sin yaw) kept (the yaw loop is rate-only, like the
+    Tello's stick)."""
+    norm = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+    b30, b31, b32 = f0 / norm, f1 / norm, f2 / norm
+    b20, b21, b22 = -b32 * sy, b32 * cy, b30 * sy - b31 * cy  # b3 x (cos yaw, sin yaw, 0)
+    n2 = math.sqrt(b20 * b20 + b21 * b21 + b22 * b22)
+    b20, b21, b22 = b20 / n2, b21 / n2, b22 / n2
+    b10, b11, b12 = b21 * b32 - b22 * b31, b22 * b30 - b20 * b32, b20 * b31 - b21 * b30
+    # e_R = 0.5 vee(R_des^T R - R^T R_des), with R_des = [b1 b2 b3] and R = [r1 r2 r3] by columns
+    e_r0 = 0.5 * (b30 * rot[0, 1] + b31 * rot[1, 1] + b32 * rot[2, 1]
+                  - rot[0, 2] * b20 - rot[1, 2] * b21 - rot[2, 2] * b22)
+    e_r1 = 0.5 * (b10 * rot[0, 2] + b11 * rot[1, 2] + b12 * rot[2, 2]
+                  - rot[0, 0] * b30 - rot[1, 0] * b31 - rot[2, 0] * b32)
+    e_r2 = 0.5 * (b20 * rot[0, 0] + b21 * rot[1, 0] + b22 * rot[2, 0]
+                  - rot[0, 1] * b10 - rot[1, 1] * b11 - rot[2, 1] * b12)
+    return e_r0, e_r1, e_r2
+
+
 @numba.njit(cache=True)
 def velocity_controller(p, rot, vel, omega_body, cmd, memory, dt, gravity, rpm_cmd):
     """Write the rpm commands (4,) for one drone tracking ``cmd`` = [vx, vy, vz, yaw_rate] (yaw frame, FLU).
@@ -74,24 +119,8 @@ def velocity_controller(p, rot, vel, omega_body, cmd, memory, dt, gravity, rpm_c
         memory[REF_YAW_RATE] = omega_body[2]
         memory[STARTED] = 1.0
 
-    # Reference model, exactly discretised; its horizontal acceleration is held within the tilt limit.
     a_max = gravity * math.tan(p[MAX_TILT])
-    k_xy, k_z = p[VEL_GAIN_XY], p[VEL_GAIN_Z]
-    alpha_xy = (1.0 - math.exp(-dt / p[VEL_TAU_XY])) / dt
-    alpha_z = (1.0 - math.exp(-dt / p[VEL_TAU_Z])) / dt
-    alpha_yaw = (1.0 - math.exp(-dt / p[VEL_TAU_YAW])) / dt
-    ar0 = alpha_xy * (k_xy * (cy * vx - sy * vy) - memory[REF_VEL])
-    ar1 = alpha_xy * (k_xy * (sy * vx + cy * vy) - memory[REF_VEL + 1])
-    ar2 = alpha_z * (k_z * vz - memory[REF_VEL + 2])
-    ar_xy = math.sqrt(ar0 * ar0 + ar1 * ar1)
-    if ar_xy > a_max:
-        ar0 *= a_max / ar_xy
-        ar1 *= a_max / ar_xy
-    yaw_accel = alpha_yaw * (p[VEL_GAIN_YAW] * yaw_rate - memory[REF_YAW_RATE])
-    memory[REF_VEL] += ar0 * dt
-    memory[REF_VEL + 1] += ar1 * dt
-    memory[REF_VEL + 2] += ar2 * dt
-    memory[REF_YAW_RATE] += yaw_accel * dt
+    ar0, ar1, ar2, yaw_accel = _advance_reference(p, memory, vx, vy, vz, yaw_rate, cy, sy, a_max, dt)
 
     i_max = a_max / p[VEL_KI] if p[VEL_KI] > 0 else 0.0
     e0, e1, e2 = memory[REF_VEL] - vel[0], memory[REF_VEL + 1] - vel[1], memory[REF_VEL + 2] - vel[2]
@@ -112,20 +141,7 @@ def velocity_controller(p, rot, vel, omega_body, cmd, memory, dt, gravity, rpm_c
     f_max = p[KF] * p[MAX_RPM] ** 2
     thrust = _clip(f0 * rot[0, 2] + f1 * rot[1, 2] + f2 * rot[2, 2], 0.0, 4.0 * f_max)
 
-    # Desired attitude: thrust axis along f, heading kept (the yaw loop is rate-only, like the Tello's stick).
-    norm = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
-    b30, b31, b32 = f0 / norm, f1 / norm, f2 / norm
-    b20, b21, b22 = -b32 * sy, b32 * cy, b30 * sy - b31 * cy  # b3 x (cos yaw, sin yaw, 0)
-    n2 = math.sqrt(b20 * b20 + b21 * b21 + b22 * b22)
-    b20, b21, b22 = b20 / n2, b21 / n2, b22 / n2
-    b10, b11, b12 = b21 * b32 - b22 * b31, b22 * b30 - b20 * b32, b20 * b31 - b21 * b30
-    # e_R = 0.5 vee(R_des^T R - R^T R_des), with R_des = [b1 b2 b3] and R = [r1 r2 r3] by columns
-    e_r0 = 0.5 * (b30 * rot[0, 1] + b31 * rot[1, 1] + b32 * rot[2, 1]
-                  - rot[0, 2] * b20 - rot[1, 2] * b21 - rot[2, 2] * b22)
-    e_r1 = 0.5 * (b10 * rot[0, 2] + b11 * rot[1, 2] + b12 * rot[2, 2]
-                  - rot[0, 0] * b30 - rot[1, 0] * b31 - rot[2, 0] * b32)
-    e_r2 = 0.5 * (b20 * rot[0, 0] + b21 * rot[1, 0] + b22 * rot[2, 0]
-                  - rot[0, 1] * b10 - rot[1, 1] * b11 - rot[2, 1] * b12)
+    e_r0, e_r1, e_r2 = _attitude_error(rot, f0, f1, f2, cy, sy)
 
     w0, w1, w2 = omega_body[0], omega_body[1], omega_body[2]
     wd0, wd1, wd2 = -p[ATT_GAIN] * e_r0, -p[ATT_GAIN] * e_r1, -p[ATT_GAIN] * e_r2 + memory[REF_YAW_RATE]

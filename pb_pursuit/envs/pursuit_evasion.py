@@ -138,27 +138,18 @@ class PursuitEvasionEnv(ParallelEnv):
         self.metadata = dict(type(self).metadata, render_fps=cfg.ctrl_hz / self.perturbations.action_repeat)
         self.sim = Simulator(cfg.n_drones, physics=cfg.physics, pyb_hz=cfg.pyb_hz, ctrl_hz=cfg.ctrl_hz,
                              params=params, arena=cfg.arena, gui=render_mode == "human")
-        self._layout = game.ObservationLayout(cfg)
-        self._row = {agent: k for k, agent in enumerate(self.possible_agents)}
-        widths = [cfg.frame_width("runner")] + [cfg.frame_width("chaser")] * cfg.n_chasers
-        self._observation_spaces, self._action_spaces = {}, {}
-        extent = np.asarray(cfg.arena.size)
-        for agent, width in zip(self.possible_agents, widths):
-            bound = np.tile(np.concatenate([np.tile(extent, (width - (3 if cfg.velocities else 0)) // 3),
-                                            np.full(3, 2.0 * float(cfg.speed_limits.max())) if cfg.velocities
-                                            else np.zeros(0)]), cfg.history)
-            if cfg.frame == "yaw":
-                bound = np.full_like(bound, float(np.linalg.norm(extent)))
-            bound = bound.astype(np.float32)
-            self._observation_spaces[agent] = gymnasium.spaces.Box(-bound, bound, dtype=np.float32)
-            self._action_spaces[agent] = gymnasium.spaces.Box(-1.0, 1.0, (cfg.action_dim,), dtype=np.float32)
-        # Agent k's observation is history[k, :, :width_k] flattened: one gather of all of them, then slices.
-        self._history = game.FrameHistory(cfg.n_drones, cfg.history, self._layout.width)
-        flat = np.arange(self._history.frames.size).reshape(self._history.frames.shape)
-        self._gather = np.concatenate([flat[k, :, :w].ravel() for k, w in enumerate(widths)])
-        ends = np.cumsum([cfg.history * w for w in widths])
-        self._obs_slice = {agent: slice(end - cfg.history * w, end)
-                           for agent, w, end in zip(self.possible_agents, widths, ends)}
+        try:
+            self._layout = game.ObservationLayout(cfg)
+            self._row = {agent: k for k, agent in enumerate(self.possible_agents)}
+            widths = [cfg.frame_width("runner")] + [cfg.frame_width("chaser")] * cfg.n_chasers
+            self._observation_spaces = dict(zip(self.possible_agents, _observation_spaces(cfg, widths)))
+            self._action_spaces = {agent: gymnasium.spaces.Box(-1.0, 1.0, (cfg.action_dim,), dtype=np.float32)
+                                   for agent in self.possible_agents}
+            self._history = game.FrameHistory(cfg.n_drones, cfg.history, self._layout.width)
+            self._gather, self._obs_slice = self._observation_gather(widths)
+        except Exception:
+            self.sim.close()
+            raise
         self._scale = np.column_stack([np.repeat(cfg.speed_limits[:, None], 3, axis=1),
                                        np.full(cfg.n_drones, cfg.omega_max)])[:, :cfg.action_dim]
         self._cmd = np.zeros((cfg.n_drones, 4))
@@ -167,6 +158,16 @@ class PursuitEvasionEnv(ParallelEnv):
         self._np_random = np.random.default_rng()
         self._wall_start = None
         self._state = None  # `state`, built when first asked for after each reset or step
+
+    def _observation_gather(self, widths):
+        """Agent k's observation is history[k, :, :width_k] flattened: the indices of one gather of all of them
+        out of the flattened history, and each agent's slice of the result."""
+        history = self.config.history
+        flat = np.arange(self._history.frames.size).reshape(self._history.frames.shape)
+        gather = np.concatenate([flat[k, :, :w].ravel() for k, w in enumerate(widths)])
+        ends = np.cumsum([history * w for w in widths])
+        return gather, {agent: slice(end - history * w, end)
+                        for agent, w, end in zip(self.possible_agents, widths, ends)}
 
     @property
     def state(self):
@@ -217,6 +218,31 @@ class PursuitEvasionEnv(ParallelEnv):
     def step(self, actions):
         live = self.agents
         self._command(actions, live)
+        total, result, crashed, pos = self._fly(live)
+        all_rewards = total.tolist()
+        rewards = (dict(zip(live, all_rewards)) if len(live) == self.config.n_drones
+                   else {a: all_rewards[self._row[a]] for a in live})
+        ended = result.outcome is not None
+        terminations = dict.fromkeys(live, ended and result.outcome != "timeout")
+        truncations = dict.fromkeys(live, result.outcome == "timeout")
+        for k in crashed:
+            terminations[self.possible_agents[k]] = True
+        self._frames(pos, out=self._history.advance())
+        observations = self._observations(live)
+        infos = self._infos(pos, live)
+        if ended:
+            for a in live:
+                infos[a]["outcome"] = result.outcome
+            self.agents = []
+        elif crashed:
+            self.agents = [a for a in live if not terminations[a]]
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _fly(self, live):
+        """Fly the commands for ``action_repeat`` control steps, or until the episode ends; the summed rewards
+        (n,), the last step's `game.StepResult`, the chasers that crashed and the new positions."""
         perturbations, total, crashed = self.perturbations, None, []
         for _ in range(perturbations.action_repeat):
             try:
@@ -240,26 +266,7 @@ class PursuitEvasionEnv(ParallelEnv):
                 self.sim.cut_motors(~self._referee.active)
             if result.outcome is not None:
                 break
-        all_rewards = total.tolist()
-        rewards = (dict(zip(live, all_rewards)) if len(live) == self.config.n_drones
-                   else {a: all_rewards[self._row[a]] for a in live})
-        ended = result.outcome is not None
-        terminations = dict.fromkeys(live, ended and result.outcome != "timeout")
-        truncations = dict.fromkeys(live, result.outcome == "timeout")
-        for k in crashed:
-            terminations[self.possible_agents[k]] = True
-        self._frames(pos, out=self._history.advance())
-        observations = self._observations(live)
-        infos = self._infos(pos, live)
-        if ended:
-            for a in live:
-                infos[a]["outcome"] = result.outcome
-            self.agents = []
-        elif crashed:
-            self.agents = [a for a in live if not terminations[a]]
-        if self.render_mode == "human":
-            self.render()
-        return observations, rewards, terminations, truncations, infos
+        return total, result, crashed, pos
 
     def render(self):
         """"rgb_array": the frame (H, W, 3) uint8 through ``camera``; "human": waits until the wall clock has
@@ -340,6 +347,22 @@ class PursuitEvasionEnv(ParallelEnv):
         if "runner" in infos:
             infos["runner"]["target"] = self.target.copy()
         return infos
+
+
+def _observation_spaces(cfg, widths) -> list:
+    """One Box per agent of the given frame widths: relative positions bounded by the room (by its diagonal in
+    the yaw frame), velocities by twice the fastest vmax, repeated for each frame of the history."""
+    extent = np.asarray(cfg.arena.size)
+    spaces = []
+    for width in widths:
+        positions = np.tile(extent, (width - (3 if cfg.velocities else 0)) // 3)
+        velocities = np.full(3, 2.0 * float(cfg.speed_limits.max())) if cfg.velocities else np.zeros(0)
+        bound = np.tile(np.concatenate([positions, velocities]), cfg.history)
+        if cfg.frame == "yaw":
+            bound = np.full_like(bound, float(np.linalg.norm(extent)))
+        bound = bound.astype(np.float32)
+        spaces.append(gymnasium.spaces.Box(-bound, bound, dtype=np.float32))
+    return spaces
 
 
 def _require_display() -> None:

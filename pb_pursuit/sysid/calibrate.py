@@ -59,11 +59,29 @@ def calibrate(flight: FlightLog, drone: str | None = None, urdf: str | Path | No
     target = {g: _group_mean(fits, axes) for g, axes in groups.items()}
     params = _replaced(base, {name: value for g in groups for name, value in zip(GROUP_PARAMS[g], target[g])})
     yaw0 = float(yaw_of(flight.quat[:1])[0])
+    params, replay, replay_fits = _replay_until_matched(params, response, groups, target, yaw0, smoothing_s, progress)
+    lag = {a: replay_fits[a].dead_time for a in fits}
+    dead_time = _dead_times(fits, lag, response.dt)
+    replay_signal = np.column_stack([replay.measured[:, AXES.index(a)] if a in fits
+                                     else np.full(len(replay.measured), np.nan) for a in AXES])
+    return Calibration(
+        params={name: float(getattr(params, name)) for g in groups for name in GROUP_PARAMS[g]},
+        action_delay=float(np.mean(list(dead_time.values()))), dead_time=dead_time, simulator_lag=lag,
+        fit={a: fits[a].summary() for a in fits}, log=log_name, drone=str(flight.drone[0]),
+        date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), urdf=_recorded_urdf(urdf),
+        response=response, axis_fits=fits, replay=replay_signal)
+
+
+def _replay_until_matched(params, response, groups, target, yaw0, smoothing_s, progress):
+    """Fly the log's commands with ``params``, fit the replay like the log, and correct the groups' gains and
+    time constants (a secant step each) until the replay's fit is within REPLAY_TOLERANCE of ``target``, for at
+    most REPLAY_ITERATIONS replays; the last parameters, the replay's measured response and its fits."""
+    axes_fitted = [a for axes in groups.values() for a in axes]
     history = {}  # parameter name -> (value, replay's fitted value) of the previous replay, for the secant step
     for iteration in range(REPLAY_ITERATIONS):
         replay = measure_response(fly_commands(params, response.t, response.cmd, yaw0), dt=response.dt,
                                   smoothing_s=smoothing_s)
-        replay_fits = {a: fit_fopdt(replay, AXES.index(a)) for a in fits}
+        replay_fits = {a: fit_fopdt(replay, AXES.index(a)) for a in axes_fitted}
         if progress:
             progress()
         mismatch, changes = 0.0, {}
@@ -74,28 +92,26 @@ def calibrate(flight: FlightLog, drone: str | None = None, urdf: str | Path | No
                 history[name] = (getattr(params, name), got)
         log.debug("replay %d: %s misses the log's fit by %.2f%%", iteration + 1,
                   {name: round(value, 4) for name, (value, _) in history.items()}, 100 * mismatch)
-        if mismatch < REPLAY_TOLERANCE or iteration == REPLAY_ITERATIONS - 1:
-            break
-        params = _replaced(params, changes)
-    if mismatch >= REPLAY_TOLERANCE:
-        log.warning("the simulator replay still misses the log's fit by %.1f%% after %d replays", 100 * mismatch,
-                    REPLAY_ITERATIONS)
-    lag = {a: replay_fits[a].dead_time for a in fits}
+        if mismatch < REPLAY_TOLERANCE:
+            return params, replay, replay_fits
+        if iteration < REPLAY_ITERATIONS - 1:
+            params = _replaced(params, changes)
+    log.warning("the simulator replay still misses the log's fit by %.1f%% after %d replays", 100 * mismatch,
+                REPLAY_ITERATIONS)
+    return params, replay, replay_fits
+
+
+def _dead_times(fits, lag, dt) -> dict:
+    """Per axis, the latency the simulator must add: the log's dead time less the simulator's own lag, never
+    below 0 (with a warning where the drone answers sooner than the simulator can)."""
     dead_time = {}
     for a in fits:
         dead_time[a] = fits[a].dead_time - lag[a]
-        if dead_time[a] < -0.5 * response.dt:
+        if dead_time[a] < -0.5 * dt:
             log.warning("axis %s responds %.3f s sooner than the simulator can (its own lag is %.3f s): its "
                         "latency is taken as 0", a, -dead_time[a], lag[a])
         dead_time[a] = max(dead_time[a], 0.0)
-    replay_signal = np.column_stack([replay.measured[:, AXES.index(a)] if a in fits
-                                     else np.full(len(replay.measured), np.nan) for a in AXES])
-    return Calibration(
-        params={name: float(getattr(params, name)) for g in groups for name in GROUP_PARAMS[g]},
-        action_delay=float(np.mean(list(dead_time.values()))), dead_time=dead_time, simulator_lag=lag,
-        fit={a: fits[a].summary() for a in fits}, log=log_name, drone=str(flight.drone[0]),
-        date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"), urdf=_recorded_urdf(urdf),
-        response=response, axis_fits=fits, replay=replay_signal)
+    return dead_time
 
 
 def _recorded_urdf(urdf):
