@@ -2,7 +2,9 @@
 
 ``import pb_pursuit.camera`` (and every other old path below) still works: a meta-path finder, consulted only
 after the regular import found nothing, warns with a DeprecationWarning naming the new path and hands out the
-new module itself, so old and new names are the same objects. Remove in 0.3.
+new module itself, so old and new names are the same objects. The one module that was split,
+``pb_pursuit.ams_drl_released`` (the adapter and its trials), becomes a module that finds each name in either
+new home, and ``python -m pb_pursuit.ams_drl_released`` still runs its sweep. Remove in 0.3.
 """
 from __future__ import annotations
 
@@ -14,7 +16,6 @@ import warnings
 
 MOVED = {
     "pb_pursuit.aerodynamics": "pb_pursuit.core.aerodynamics",
-    "pb_pursuit.ams_drl_released": "pb_pursuit.policies.released",
     "pb_pursuit.arena": "pb_pursuit.core.arena",
     "pb_pursuit.assets": "pb_pursuit.common.assets",
     "pb_pursuit.atomic_write": "pb_pursuit.common.atomic_write",
@@ -41,14 +42,49 @@ MOVED = {
 }
 
 
+# old module -> the new modules its names now live in, searched in order
+SPLIT = {"pb_pursuit.ams_drl_released": ("pb_pursuit.policies.released", "pb_pursuit.cli.released")}
+# what ``python -m OLD`` runs now
+RUNNABLE = {"pb_pursuit.ams_drl_released": "import sys\nfrom pb_pursuit.cli import main\n"
+                                           "sys.exit(main(['released'] + sys.argv[1:]))\n"}
+
+
+def _warn(old: str, new: str) -> None:
+    warnings.warn(f"{old} has moved to {new}; import it from there (the old path goes in 0.3)", DeprecationWarning,
+                  stacklevel=3)
+
+
+class _SplitLoader(importlib.abc.InspectLoader):
+    def create_module(self, spec):
+        return None
+
+    def exec_module(self, module) -> None:
+        homes = SPLIT[module.__name__]
+        _warn(module.__name__, " and ".join(homes))
+
+        def __getattr__(name):
+            for home in homes:
+                new = importlib.import_module(home)
+                if hasattr(new, name):
+                    return getattr(new, name)
+            raise AttributeError(f"module {module.__name__!r} has no attribute {name!r}")
+
+        module.__getattr__ = __getattr__
+
+    def get_source(self, fullname):
+        if fullname not in RUNNABLE:
+            raise ImportError(f"{fullname} cannot be run with python -m", name=fullname)
+        _warn(fullname, "pb-pursuit released")
+        return RUNNABLE[fullname]
+
+
 class _MovedLoader(importlib.abc.Loader):
     def create_module(self, spec):
         return None  # a placeholder module, replaced in exec_module
 
     def exec_module(self, module) -> None:
         new = MOVED[module.__name__]
-        warnings.warn(f"{module.__name__} has moved to {new}; import it from there (the old path goes in 0.3)",
-                      DeprecationWarning, stacklevel=2)
+        _warn(module.__name__, new)
         # the import system returns whatever sys.modules holds after exec_module: the new module itself
         sys.modules[module.__name__] = importlib.import_module(new)
 
@@ -57,6 +93,8 @@ class _MovedFinder(importlib.abc.MetaPathFinder):
     def find_spec(self, fullname, path=None, target=None):
         if fullname in MOVED:
             return importlib.machinery.ModuleSpec(fullname, _MovedLoader())
+        if fullname in SPLIT:
+            return importlib.machinery.ModuleSpec(fullname, _SplitLoader())
         return None
 
 

@@ -176,6 +176,21 @@ def test_old_module_paths_still_import_and_name_the_new_one():
     assert ChaserVecEnv is moved
 
 
+def test_the_split_released_module_finds_each_name_in_its_new_home_and_still_runs():
+    from pb_pursuit.cli import released as trials
+    from pb_pursuit.policies import released as adapter
+
+    sys.modules.pop("pb_pursuit.ams_drl_released", None)
+    with pytest.warns(DeprecationWarning, match=r"pb_pursuit\.policies\.released and pb_pursuit\.cli\.released"):
+        from pb_pursuit.ams_drl_released import ReleasedPolicy, runner_trial, sweep
+    assert (ReleasedPolicy, runner_trial, sweep) == (adapter.ReleasedPolicy, trials.runner_trial, trials.sweep)
+    with pytest.raises(ImportError):
+        from pb_pursuit.ams_drl_released import no_such_name  # noqa: F401
+    shown = subprocess.run([sys.executable, "-m", "pb_pursuit.ams_drl_released", "--help"], capture_output=True,
+                           text=True, cwd=ROOT)
+    assert shown.returncode == 0 and "--axes" in shown.stdout and "--episodes" in shown.stdout
+
+
 def test_the_public_names_import_from_their_new_homes_without_warnings():
     with warnings.catch_warnings():
         warnings.simplefilter("error", DeprecationWarning)
