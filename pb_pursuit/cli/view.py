@@ -16,6 +16,7 @@ import numpy as np
 from pb_pursuit.cli.output import add_json_option, console, fail, progress, write_result
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.common.atomic_write import atomic_path
+from pb_pursuit.common.checks import check_count
 from pb_pursuit.common.vocabulary import PHYSICS
 from pb_pursuit.core.camera import Camera
 
@@ -32,8 +33,7 @@ def play(runner: str = "apf", chasers: str = "pid", n_chasers: int = 2, scenario
     from pb_pursuit.envs.pilots import Pilot, resolve_policy  # here, so that the command line starts without PyBullet
     from pb_pursuit.envs.pursuit_evasion import PursuitEvasionEnv
 
-    if not isinstance(every, (int, np.integer)) or every < 1:
-        raise ValueError(f"every must be an integer >= 1 (record every k-th step), got {every!r}")
+    check_count("every (record every k-th step)", every, minimum=1)
     if video is not None and Path(video).suffix.lower() != ".mp4":
         raise ValueError(f"video must be a path ending in .mp4, got {video!r}")
     camera = Camera.overlooking(width=width, height=height)

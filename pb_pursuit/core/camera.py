@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from pb_pursuit.common.checks import check_count
 from pb_pursuit.core.arena import ArenaConfig
 
 # How far inside the room's top corner the default camera sits [m]: PyBullet's TinyRenderer draws the room's
@@ -42,8 +43,7 @@ class Camera:
             raise ValueError(f"Camera.fov must lie in (0, pi) rad, got {self.fov!r}")
         for name in ("width", "height"):
             value = getattr(self, name)
-            if not isinstance(value, (int, np.integer)) or not 1 <= value <= 4096:
-                raise ValueError(f"Camera.{name} must be an integer in [1, 4096] px, got {value!r}")
+            check_count(f"Camera.{name} [px]", value, minimum=1, maximum=4096)
         if not 0.0 < self.near < self.far:
             raise ValueError(f"Camera clipping must satisfy 0 < near < far, got near={self.near!r}, far={self.far!r}")
 

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from pb_pursuit.common.checks import check_count
 from pb_pursuit.core.calibration import read_dead_time
 from pb_pursuit.perturb.settings import resolve_settings
 
@@ -57,9 +58,7 @@ class Latency:
                              f"({self.action_delay}): a command cannot arrive before it is sent")
         if self.drop_prob > 1:
             raise ValueError(f"latency drop_prob must be in [0, 1], got {self.drop_prob!r}")
-        if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, (int, np.integer)) \
-                or self.action_repeat < 1:
-            raise ValueError(f"latency action_repeat must be an integer >= 1, got {self.action_repeat!r}")
+        check_count("latency action_repeat", self.action_repeat, minimum=1)
 
     @classmethod
     def from_spec(cls, spec) -> Latency:

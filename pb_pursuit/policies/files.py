@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from pb_pursuit.common.atomic_write import atomic_path
-from pb_pursuit.common.checks import check_choice, check_count, check_switch
+from pb_pursuit.common.checks import check_choice, check_count, check_switch, is_count
 from pb_pursuit.common.vocabulary import ACT_DIMS, FRAMES, ROLES, observation_width
 
 METADATA_PREFIX = "pb_pursuit."
@@ -47,7 +47,7 @@ def check_contract(role, n_chasers, act_dim, frame, obs_dim, velocities=False, h
     check_switch("velocities", velocities)
     check_count("history", history, minimum=1)
     width = observation_width(role, int(n_chasers), bool(velocities), int(history))
-    if not isinstance(obs_dim, (int, np.integer)) or int(obs_dim) != width:
+    if not is_count(obs_dim) or int(obs_dim) != width:
         raise ValueError(f"obs_dim {obs_dim!r} does not match a {role} with {n_chasers} chaser(s), "
                          f"velocities={bool(velocities)} and history={int(history)}, whose observations are "
                          f"{width} wide (3 per vector, +3 with velocities, times history)")
