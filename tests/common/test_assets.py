@@ -37,10 +37,12 @@ def test_non_editable_install_finds_its_urdfs(tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
                     "--target", str(target), str(ROOT)], check=True, cwd=tmp_path)
     script = textwrap.dedent("""
-        import numpy as np, pb_pursuit
+        import numpy as np, pb_pursuit, pb_pursuit.sim2real, pb_pursuit.training
         from pb_pursuit import Simulator, TelloParams
         from pb_pursuit.common.assets import urdf_path
         print(pb_pursuit.__file__)
+        print(pb_pursuit.training.__file__)
+        print(pb_pursuit.sim2real.__file__)
         print(urdf_path("tello.urdf"))
         print(urdf_path("target_box_tag36h11_0.png"))
         with Simulator(2) as sim:
@@ -50,6 +52,8 @@ def test_non_editable_install_finds_its_urdfs(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(target))
     out = subprocess.run([sys.executable, "-c", script], check=True, capture_output=True, text=True,
                          cwd=tmp_path, env=env).stdout.split("\n")
-    lines = [line for line in out if line.strip()][-4:]
-    assert all(line.startswith(str(target)) for line in lines[:3]), lines
-    assert lines[3].split() == ["15002", str(1 / 48)]
+    lines = [line for line in out if line.strip()][-6:]
+    assert all(line.startswith(str(target)) for line in lines[:5]), lines
+    assert lines[1].endswith("pb_pursuit/training/__init__.py") and lines[2].endswith("pb_pursuit/sim2real/__init__.py")
+    assert not (target / "training").exists() and not (target / "sim2real").exists()  # nothing generic installed
+    assert lines[5].split() == ["15002", str(1 / 48)]
