@@ -33,7 +33,7 @@ def play(runner: str = "apf", chasers: str = "pid", n_chasers: int = 2, scenario
     from pb_pursuit.envs.pilots import Pilot, resolve_policy  # here, so that the command line starts without PyBullet
     from pb_pursuit.envs.pursuit_evasion import PursuitEvasionEnv
 
-    check_count("every (record every k-th step)", every, minimum=1)
+    check_count("every", every, minimum=1)
     if video is not None and Path(video).suffix.lower() != ".mp4":
         raise ValueError(f"video must be a path ending in .mp4, got {video!r}")
     camera = Camera.overlooking(width=width, height=height)
