@@ -23,10 +23,13 @@ from pb_pursuit.policies.released import ALL_AXES, DEFAULT_AXES, ReleasedPolicy,
 class _Parked:
     """Chasers that hover where they spawned: obstacles the released runner sees but that never chase."""
 
-    frame = "world"
+    role, n_chasers, frame, velocities, history = "chaser", 2, "yaw", False, 1
 
     def __init__(self, act_dim: int):
         self.act_dim = act_dim
+
+    def __repr__(self):
+        return f"parked chasers (act_dim={self.act_dim})"
 
     def act(self, obs_batch):
         return np.zeros((len(obs_batch), self.act_dim), np.float32)
@@ -75,9 +78,9 @@ def runner_trial(axes=DEFAULT_AXES, episodes: int = 5, seed: int = 0, determinis
 
 
 def chaser_trial(axes=DEFAULT_AXES, episodes: int = 5, seed: int = 0, deterministic: bool = False,
-                 runner_vmax: float = 0.5, progress=None, **game_config) -> dict:
+                 runner_vmax: float = 1.0, progress=None, **game_config) -> dict:
     """Two released chasers under ``axes`` against a runner flying straight to its target at
-    ``runner_vmax`` (0.5 m/s: the chasers' half stick) on seeded random spawns of pb_pursuit/Runner-v0:
+    ``runner_vmax`` (1 m/s: the chasers' own speed) on seeded random spawns of pb_pursuit/Runner-v0:
     how often they capture it, and their closest approach (mean over episodes)."""
     act_dim = game_config.setdefault("action_dim", 3)
     chasers = ReleasedPolicy(find_released("chaser"), role="chaser", act_dim=act_dim, seed=seed, axes=axes,

@@ -1,9 +1,11 @@
 """A frozen policy flying some of the game's drones: the opponents of Runner-v0 and of the chaser VecEnv, and
 both sides in `pb-pursuit view`.
 
-A pilot observes the game's true state (not the perturbed observations of the learning side), built the way
-its policy was trained: in the policy's ``frame``, with its ``velocities`` and a ``history`` of that many
-frames (the newest last, the first repeated after `reset`, as the env does). It draws any randomness from its
+A pilot first checks the policy's contract against the game (`check_fits`: role, chaser count and action width
+must agree, a ValueError naming both sides otherwise), then shows it the game's true state (not the perturbed
+observations of the learning side) built the way the policy was trained: in the policy's ``frame``, with its
+``velocities`` and a ``history`` of that many frames (the newest last, the first repeated after `reset`, as the
+env does). It draws any randomness from its
 own generator, so that several pilots can share one policy object and still be seeded each on its own.
 """
 from __future__ import annotations
@@ -24,15 +26,30 @@ def resolve_policy(spec, config, role: str):
     return policies.load(spec, role=role, n_chasers=config.n_chasers, act_dim=config.action_dim, vmax=vmax)
 
 
+def check_fits(policy, config, role: str) -> None:
+    """ValueError unless ``policy``'s contract (the ``role``, ``n_chasers`` and ``act_dim`` it declares) fits
+    the ``role`` of a game of ``config``; a policy that does not declare a field is taken to fit it."""
+    wanted = {"role": role, "n_chasers": config.n_chasers, "act_dim": config.action_dim}
+    declared = {name: getattr(policy, name) for name in wanted if hasattr(policy, name)}
+    if any(declared[name] != wanted[name] for name in declared):
+        made = ", ".join(f"{k}={v!r}" for k, v in declared.items())
+        game = ", ".join(f"{k}={v!r}" for k, v in wanted.items())
+        raise ValueError(f"{policy!r} was made for {made}, but it would fly in a game that needs {game}")
+
+
 class Pilot:
     """``policy`` (an object with ``act``, and optionally ``frame``, ``velocities``, ``history`` and ``rng``)
     flying drones of ``role`` in ``env`` (a `pb_pursuit.envs.pursuit_evasion.PursuitEvasionEnv`). Call `reset`
     after each env reset and `actions` once per env step."""
 
     def __init__(self, policy, env, role: str):
-        config = dataclasses.replace(env.config, frame=getattr(policy, "frame", env.config.frame),
-                                     velocities=bool(getattr(policy, "velocities", False)),
-                                     history=int(getattr(policy, "history", 1)))
+        check_fits(policy, env.config, role)
+        try:
+            config = dataclasses.replace(env.config, frame=getattr(policy, "frame", env.config.frame),
+                                         velocities=bool(getattr(policy, "velocities", False)),
+                                         history=int(getattr(policy, "history", 1)))
+        except ValueError as exc:
+            raise ValueError(f"{policy!r} cannot fly the {role} of this game: {exc}") from None
         self.policy, self.env = policy, env
         self.rng = getattr(policy, "rng", None)
         self._layout = game.ObservationLayout(config)

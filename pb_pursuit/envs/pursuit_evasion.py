@@ -8,13 +8,19 @@
 ## Agents
 "runner" (drone 0, white) and "chaser_0" ... "chaser_{N-1}" (drones 1..N, blue). N = 0 is the cold-start stage.
 
-## Observation space (float32; world frame by default, each agent's yaw frame with ``frame="yaw"``)
+## Observation space (float32; each agent's own yaw frame)
 | agent | shape | content |
 | --- | --- | --- |
 | runner | 3 (N + 1) | p_g - p_r, then p_cj - p_r for each chaser j |
 | chaser i | 3 N | p_cj - p_ci for each other chaser j in order, then p_r - p_ci |
-``velocities=True`` appends the agent's own world (or yaw-frame) velocity; ``history=k`` stacks the last k
-frames, newest last (the first frame is repeated at reset).
+``velocities=True`` appends the agent's own velocity; ``history=k`` stacks the last k frames, newest last (the
+first frame is repeated at reset).
+
+Why the yaw frame (``frame="yaw"``, the default): drones spawn with a random heading and their actions move
+them in their own yaw frame, so world-frame relative positions without the heading leave the drone guessing
+which way a command takes it, and the problem cannot be learned. The paper's formulation is this one: its
+relative positions "are obtained from the egocentric observations". ``frame="world"`` is accepted only with
+``yaw_spawn="zero"`` and ``action_dim=3``: every drone then faces +x and never turns, so the frames agree.
 
 ## Action space
 Box(-1, 1, (4,)) per agent: [vx, vy, vz] x vmax (the runner's own ``runner_vmax`` if given) and yaw rate x
@@ -30,7 +36,8 @@ See `pb_pursuit.game.referee` for why each open case was decided so.
 
 ## Starting state
 Scenario "random": target, runner and chasers uniform in the room, at least ``spawn_clearance`` (0.4 m) from
-every surface and ``spawn_separation`` (1 m) apart, yaws uniform; velocities zero, motors at hover.
+every surface and ``spawn_separation`` (1 m) apart, yaws uniform (``yaw_spawn="zero"``: all 0); velocities
+zero, motors at hover.
 "paper-test": the paper's fixed target and runner (shifted into the room, see `pb_pursuit.game.scenarios`), chasers
 random. A callable (rng, config) -> `pb_pursuit.game.Spawn` is a custom scenario.
 
@@ -60,7 +67,7 @@ the episode at real time (``metadata["render_fps"]`` = ctrl_hz / action_repeat, 
 n_chasers=2, scenario="random", render_mode=None, camera=None, params=None (the drones' TelloParams: None for
 the shipped tello.urdf, a TelloParams, or the path of a `pb-pursuit calibrate` YAML; randomisation is centred
 on them), randomization=None, latency=None, seed via reset(seed=...), and every GameConfig field:
-vmax, runner_vmax, omega_max, action_dim, max_steps, w1, c1, c2, d_eps, frame, velocities, history,
+vmax, runner_vmax, omega_max, action_dim, max_steps, w1, c1, c2, d_eps, frame, yaw_spawn, velocities, history,
 spawn_clearance, spawn_separation, physics ("full"), pyb_hz (240), ctrl_hz (48), arena.
 """
 from __future__ import annotations

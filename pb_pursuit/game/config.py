@@ -9,6 +9,8 @@ from pb_pursuit.common.checks import check_choice, check_count, check_positive, 
 from pb_pursuit.common.vocabulary import ACT_DIMS, FRAMES, PHYSICS, frame_width
 from pb_pursuit.core.arena import ArenaConfig
 
+YAW_SPAWNS = ("random", "zero")  # drones start with a uniform random heading, or all facing +x
+
 
 @dataclasses.dataclass(frozen=True)
 class GameConfig:
@@ -24,7 +26,8 @@ class GameConfig:
     c1: float = 1000.0
     c2: float = 1000.0
     d_eps: float = 0.5
-    frame: str = "world"
+    frame: str = "yaw"
+    yaw_spawn: str = "random"
     velocities: bool = False
     history: int = 1
     spawn_clearance: float = 0.4
@@ -43,6 +46,12 @@ class GameConfig:
         check_choice("action_dim (3: no yaw rate, or 4)", self.action_dim, ACT_DIMS)
         check_count("max_steps", self.max_steps, minimum=1)
         check_choice("frame", self.frame, FRAMES)
+        check_choice("yaw_spawn", self.yaw_spawn, YAW_SPAWNS)
+        if self.frame == "world" and not (self.yaw_spawn == "zero" and self.action_dim == 3):
+            raise ValueError(f"frame='world' with yaw_spawn={self.yaw_spawn!r} and action_dim={self.action_dim} "
+                             f"hides the heading: the actions move a drone in its own yaw frame, which a world-frame "
+                             f"observation does not show. Use frame='yaw' (the default), or frame='world' with "
+                             f"yaw_spawn='zero' and action_dim=3 (the drones then never turn)")
         check_switch("velocities", self.velocities)
         check_count("history", self.history, minimum=1)
         check_count("pyb_hz [Hz]", self.pyb_hz, minimum=1)

@@ -34,7 +34,14 @@ def random_spawn(rng: np.random.Generator, config: GameConfig) -> Spawn:
     else:
         raise ValueError(f"cannot place {n} objects {config.spawn_separation} m apart in the room; lower "
                          f"spawn_separation or n_chasers")
-    return Spawn(points[0], points[1], points[2:], rng.uniform(-np.pi, np.pi, size=config.n_drones))
+    return Spawn(points[0], points[1], points[2:], spawn_yaws(rng, config))
+
+
+def spawn_yaws(rng: np.random.Generator, config: GameConfig) -> np.ndarray:
+    """Start headings (n_drones,), runner first: uniform in [-pi, pi), or zero with ``yaw_spawn="zero"`` (drawn
+    either way, so that the rest of the episode's draws do not depend on it)."""
+    yaws = rng.uniform(-np.pi, np.pi, size=config.n_drones)
+    return yaws if config.yaw_spawn == "random" else np.zeros_like(yaws)
 
 
 # The paper's test (target [1.0, 3.5, 0.5], runner [1.0, 0.0, 0.2]) lives in a frame whose origin is not the

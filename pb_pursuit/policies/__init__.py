@@ -8,11 +8,13 @@
     actions = pi.act(obs_batch)                            # (batch, obs_dim) -> (batch, act_dim) in [-1, 1]
 
 Observations are the game's (see `pb_pursuit.envs.pursuit_evasion`), actions normalised to [-1, 1] with the
-velocity part first. Every policy has a ``frame`` ("world" or "yaw"): the frame its observations must be in,
-which the environments honour when they drive a policy themselves. The scripted baselines of the paper read
-relative positions in each drone's yaw frame and command no yaw rate. Built in: "random", "pid" (chaser),
-"apf" (runner), "straight" (runner). Modules: `baselines`, `files` (ONNX exports and SB3 .zip models, and the metadata
-contract) and `released` (the adapter of the authors' released ML-Agents models).
+velocity part first. Every policy carries its contract as attributes: ``role``, ``n_chasers``, ``act_dim``,
+``frame`` ("yaw" or "world": the frame its observations must be in), ``velocities`` and ``history``. Whatever flies
+a policy in an env (`pb_pursuit.envs.pilots.Pilot`) refuses one whose role, chaser count or action width differ
+from the env's, and shows it observations built in its own frame, velocities and history. The scripted baselines of
+the paper read relative positions in each drone's yaw frame and command no yaw rate. Built in: "random", "pid"
+(chaser), "apf" (runner), "straight" (runner). Modules: `baselines`, `files` (ONNX exports and SB3 .zip models, and
+the metadata contract) and `released` (the adapter of the authors' released ML-Agents models).
 """
 from __future__ import annotations
 
@@ -39,7 +41,7 @@ __all__ = ["BUILT_IN", "BUILT_IN_ROLES", "APFRunner", "PIDChaser", "Policy", "Ra
 FILE_SUFFIXES = (".onnx", ".zip")
 # keyword options each kind of file policy accepts through `load`
 FILE_OPTIONS = {"onnx": ("intra_op_threads",), "zip": ("frame", "velocities", "history"),
-                "released": ("axes", "stick_scale", "deterministic", "intra_op_threads")}
+                "released": ("axes", "deterministic", "intra_op_threads")}
 
 
 def load(spec, role: str, n_chasers: int = 2, act_dim: int = 4, vmax: float = 1.0, seed=None, **options):
@@ -53,9 +55,9 @@ def load(spec, role: str, n_chasers: int = 2, act_dim: int = 4, vmax: float = 1.
       n_chasers and act_dim, and gives the frame.
     - ``*.onnx`` exported by Unity ML-Agents (input obs_0, output continuous_actions), i.e. the AMS-DRL
       authors' released policies: wrapped by `pb_pursuit.policies.released.ReleasedPolicy` (options ``axes``,
-      ``stick_scale``, ``deterministic``; ``seed`` seeds its action noise); n_chasers must be 2.
+      ``deterministic``; ``seed`` seeds its action noise); n_chasers must be 2.
     - ``*.zip`` saved by stable-baselines3: acts deterministically on the CPU; its spaces must match role,
-      n_chasers and act_dim; options ``frame`` ("world" default, or "yaw"), ``velocities`` (False) and
+      n_chasers and act_dim; options ``frame`` ("yaw" default, or "world"), ``velocities`` (False) and
       ``history`` (1) are the observation options it was trained with.
     File policies return normalised actions whatever ``vmax``. ValueError for an unknown name or suffix, a
     role a policy does not play, a contract mismatch or an option the kind does not take; FileNotFoundError

@@ -11,11 +11,16 @@ import numpy as np
 class Policy:
     """Base: ``act`` maps (batch, obs_dim) observations to (batch, act_dim) actions in [-1, 1]."""
 
-    frame = "world"
+    frame = "yaw"
+    velocities = False
+    history = 1
 
     def __init__(self, role: str, n_chasers: int, act_dim: int = 4, vmax: float = 1.0, seed=None):
         self.role, self.n_chasers, self.act_dim, self.vmax = role, n_chasers, act_dim, vmax
         self.rng = np.random.default_rng(seed)
+
+    def __repr__(self):
+        return f"{type(self).__name__}(role={self.role!r}, n_chasers={self.n_chasers}, act_dim={self.act_dim})"
 
     def act(self, obs_batch) -> np.ndarray:
         obs = np.atleast_2d(np.asarray(obs_batch, dtype=float))
@@ -27,7 +32,8 @@ class Policy:
 
 
 class RandomPolicy(Policy):
-    """Paper baseline (1): moves randomly at up to vmax; a fresh uniform action every call."""
+    """Paper baseline (1): moves randomly at up to vmax; a fresh uniform action every call (it reads nothing,
+    so its frame does not matter)."""
 
     def act(self, obs_batch):
         n = len(np.atleast_2d(obs_batch))

@@ -231,13 +231,13 @@ class OnnxPolicy(FilePolicy):
 class SB3Policy(FilePolicy):
     """A stable-baselines3 model (.zip), acting deterministically on the CPU.
 
-    The zip records its spaces but not the observation options: ``frame`` (default "world"), ``velocities``
+    The zip records its spaces but not the observation options: ``frame`` (default "yaw"), ``velocities``
     (False) and ``history`` (1) say which it was trained with (the game's defaults by default). The model is
     rebuilt from the zip's policy class and weights, so any SB3 algorithm (PPO, A2C, SAC, TD3) loads without
     naming it.
     """
 
-    def __init__(self, path, role: str, n_chasers: int, act_dim: int, frame: str = "world",
+    def __init__(self, path, role: str, n_chasers: int, act_dim: int, frame: str = "yaw",
                  velocities: bool = False, history: int = 1):
         from stable_baselines3.common.save_util import load_from_zip_file
 

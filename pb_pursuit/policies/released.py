@@ -7,10 +7,11 @@ runner: [p_r - p_g, p_r - p_c1, p_r - p_c2] (9, two chasers only); chaser i: [p_
 drone's yaw frame, ``frame = "yaw"``: the drones' headings during the flights are unknown, and the flights
 flew no yaw) with every 3-vector expressed in the released frame by the axis convention ``axes``, and maps
 the released action ``a`` back through the authors' flight script: Twist ``linear = (a[1], a[2], a[0])``, their
-Tello driver's sticks roll = linear.x, pitch = linear.y, throttle = linear.z, each times ``stick_scale`` (0.5:
-a full-scale action was half stick), and the Tello's stick axes (roll right, pitch forward, throttle up), so
-that in the body yaw frame FLU: vx = pitch, vy = -roll, vz = throttle, yaw rate 0. A stick value is a
-normalised action (full stick = vmax).
+Tello driver's sticks roll = linear.x, pitch = linear.y, throttle = linear.z, and the Tello's stick axes (roll
+right, pitch forward, throttle up), so that in the body yaw frame FLU: vx = a[2], vy = -a[1], vz = a[0], yaw
+rate 0, as normalised actions. In the simulator a released action of 1 means vmax, as for every policy: the
+flights' half stick (their driver scaled every stick by 0.5) belongs to the hardware link, which maps a
+normalised action to sticks, not to the policy.
 
 The axis convention is the one unknown of the flights: how the frame the observations were expressed in sat
 relative to the drone (the Unity training frame is left-handed and Y up, the mocap's was re-ordered by the
@@ -51,7 +52,6 @@ ALL_AXES = tuple(
     for perm in itertools.permutations(range(3)) for signs in itertools.product((1, -1), repeat=3)
 )
 DEFAULT_AXES = "-y+z+x"
-DEFAULT_STICK_SCALE = 0.5
 # released action a -> sticks (roll, pitch, throttle) = (a[1], a[2], a[0]) -> FLU (pitch, -roll, throttle)
 FLIGHT_ACTION_TO_FLU = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
 
@@ -126,15 +126,17 @@ class ReleasedPolicy:
         path: the released .onnx file. role: "runner" (obs_0 width 9) or "chaser" (width 7).
         n_chasers: must be 2, the released layout. act_dim: 3 or 4 (yaw rate 0).
         seed: seeds ``rng``, which draws the action noise. axes: the axis convention (default
-        `DEFAULT_AXES`, the finding). stick_scale: stick per unit released action (0.5, half stick).
+        `DEFAULT_AXES`, the finding).
         deterministic: feed zero noise, i.e. act with the mean. model: the file's onnx.ModelProto if
         already read.
     """
 
     frame = "yaw"
+    velocities = False
+    history = 1
 
     def __init__(self, path, role: str, n_chasers: int = 2, act_dim: int = 4, seed=None, axes=DEFAULT_AXES,
-                 stick_scale: float = DEFAULT_STICK_SCALE, deterministic: bool = False, intra_op_threads: int = 1,
+                 deterministic: bool = False, intra_op_threads: int = 1,
                  model=None):
         if role not in ROLES:
             raise ValueError(f"role must be one of {ROLES}, got {role!r}")
@@ -143,8 +145,6 @@ class ReleasedPolicy:
                              f"chaser and two chaser vectors per runner); n_chasers must be 2, got {n_chasers!r}")
         if act_dim not in ACT_DIMS:
             raise ValueError(f"act_dim must be one of {ACT_DIMS}, got {act_dim!r}")
-        if not (isinstance(stick_scale, (int, float)) and np.isfinite(stick_scale) and 0 < stick_scale <= 1):
-            raise ValueError(f"stick_scale must be in (0, 1] (stick per unit released action), got {stick_scale!r}")
         if not isinstance(deterministic, bool):
             raise TypeError(f"deterministic must be True or False, got {deterministic!r}")
         rot = axes_matrix(axes)
@@ -161,7 +161,7 @@ class ReleasedPolicy:
             raise ValueError(f"{path} observes {width} values: a released {played} policy, not a {role} "
                              f"(released runner: {OBS_WIDTHS['runner']}, chaser: {OBS_WIDTHS['chaser']})")
         self.path, self.role, self.n_chasers, self.act_dim = Path(path), role, n_chasers, act_dim
-        self.axes, self.stick_scale, self.deterministic = axes_name(rot), float(stick_scale), deterministic
+        self.axes, self.deterministic = axes_name(rot), deterministic
         self.rng = np.random.default_rng(seed)
         self.session = onnx_session(noise_fed_graph(model), intra_op_threads)
         # observation of the game @ _obs_map = released observation, less the chaser's separation norm
@@ -170,7 +170,7 @@ class ReleasedPolicy:
         else:  # game [p_cj - p_ci, p_r - p_ci] -> released [p_ci - p_r, p_ci - p_cj]
             self._obs_map = np.kron(np.array([[0.0, 1.0], [1.0, 0.0]]), -rot.T)
         self._act_map = np.zeros((3, act_dim))
-        self._act_map[:, :3] = self.stick_scale * FLIGHT_ACTION_TO_FLU.T
+        self._act_map[:, :3] = FLIGHT_ACTION_TO_FLU.T
 
     def released_observations(self, obs_batch) -> np.ndarray:
         """The game's observations (batch, 9 runner | 6 chaser), yaw frame, as the released ``obs_0``."""
@@ -200,4 +200,4 @@ class ReleasedPolicy:
 
     def __repr__(self):
         return (f"ReleasedPolicy({str(self.path)!r}, role={self.role!r}, axes={self.axes!r}, "
-                f"stick_scale={self.stick_scale}, deterministic={self.deterministic})")
+                f"deterministic={self.deterministic})")

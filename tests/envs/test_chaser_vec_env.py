@@ -32,9 +32,9 @@ def test_entries_are_the_chasers_of_each_arena(make_venv):
     assert obs.shape == (6, 9)
     # Entry a*N + i is chaser i of arena a: its observation is that chaser's, from the arena's true positions.
     for a in range(2):
-        pos, target = venv.get_attr("state", indices=[3 * a])[0].pos, venv.get_attr("target", indices=[3 * a])[0]
+        state, target = venv.get_attr("state", indices=[3 * a])[0], venv.get_attr("target", indices=[3 * a])[0]
         layout = game.ObservationLayout(game.GameConfig(n_chasers=3))
-        frames = layout.frames(target, pos, np.zeros_like(pos), np.zeros(4))
+        frames = layout.frames(target, state.pos, np.zeros_like(state.pos), state.rpy[:, 2])
         np.testing.assert_allclose(obs[3 * a:3 * a + 3], frames[1:, :9], atol=1e-5)
 
 

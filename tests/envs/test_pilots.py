@@ -9,7 +9,7 @@ from pb_pursuit import pursuit_evasion_v0
 class Recorder:
     """A chaser policy trained with velocities and a history of 2 frames: it records what it is shown."""
 
-    frame, velocities, history = "world", True, 2
+    frame, velocities, history = "yaw", True, 2
 
     def __init__(self):
         self.seen = []

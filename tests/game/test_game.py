@@ -101,7 +101,7 @@ def test_too_close_penalty_is_paid_once_per_approach(make_game):
 
 
 def test_observations_match_true_positions(make_game):
-    env = make_game(n_chasers=2)
+    env = make_game(n_chasers=2, frame="world", yaw_spawn="zero", action_dim=3)
     obs, infos = env.reset(seed=3)
     for _ in range(5):
         obs, _, _, _, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
@@ -112,6 +112,18 @@ def test_observations_match_true_positions(make_game):
     expected_c1 = np.concatenate([p["chaser_0"] - p["chaser_1"], p["runner"] - p["chaser_1"]])
     assert obs["chaser_1"] == pytest.approx(expected_c1, abs=1e-5)
     assert env.observation_space("runner").shape == (9,) and env.observation_space("chaser_0").shape == (6,)
+
+
+def test_the_default_frame_is_each_drones_own_and_a_world_frame_must_show_the_heading(make_game):
+    env = make_game(n_chasers=1, scenario=placed([0, 2, 1], [0, 0, 1], [[2, 0, 1]], yaws=[np.pi / 2, 0.0]))
+    obs, _ = env.reset(seed=0)
+    assert env.config.frame == "yaw" and obs["runner"][:3] == pytest.approx([2, 0, 0], abs=1e-4)
+    for bad in ({"frame": "world"}, {"frame": "world", "yaw_spawn": "zero"}, {"frame": "world", "action_dim": 3}):
+        with pytest.raises(ValueError, match="hides the heading"):
+            pursuit_evasion_v0.parallel_env(**bad)
+    env = make_game(n_chasers=1, frame="world", yaw_spawn="zero", action_dim=3)
+    env.reset(seed=4)
+    assert np.abs(env.state.rpy[:, 2]).max() < 1e-9  # every drone starts facing +x: world and yaw frame agree
 
 
 def test_yaw_frame_history_and_velocity_options(make_game):

@@ -57,10 +57,11 @@ def test_same_seed_same_draws_and_each_drone_its_own(make_game):
 
 
 def test_noise_and_delay_touch_observations_never_infos(make_game):
-    env = make_game(n_chasers=1, randomization={"obs_noise": {"range": [0.01, 0.01]}}, latency={"obs_delay": 0.05})
+    env = make_game(n_chasers=1, randomization={"obs_noise": {"range": [0.01, 0.01]}}, latency={"obs_delay": 0.05},
+                    frame="world", yaw_spawn="zero", action_dim=3)
     obs, infos = env.reset(seed=1)
     for _ in range(10):
-        obs, _, _, _, infos = env.step({a: np.array([0.5, 0.0, 0.0, 0.0], dtype=np.float32) for a in env.agents})
+        obs, _, _, _, infos = env.step({a: np.array([0.5, 0.0, 0.0], dtype=np.float32) for a in env.agents})
     truth = env.sim.state.pos
     np.testing.assert_array_equal(infos["runner"]["pos"], truth[0])
     np.testing.assert_array_equal(infos["chaser_0"]["pos"], truth[1])
@@ -69,11 +70,11 @@ def test_noise_and_delay_touch_observations_never_infos(make_game):
 
 
 def test_a_100ms_observation_delay_makes_observations_lag_the_truth_by_100ms(make_game):
-    env = make_game(n_chasers=0, latency={"obs_delay": 0.1})
+    env = make_game(n_chasers=0, latency={"obs_delay": 0.1}, frame="world", yaw_spawn="zero", action_dim=3)
     env.reset(seed=2)
     seen, truth = [], []
     for _ in range(40):
-        obs, _, _, _, infos = env.step({"runner": np.array([1.0, 0.0, 0.0, 0.0], dtype=np.float32)})
+        obs, _, _, _, infos = env.step({"runner": np.array([1.0, 0.0, 0.0], dtype=np.float32)})
         seen.append(env.target - obs["runner"].astype(float))  # the runner's position as observed
         truth.append(infos["runner"]["pos"])
     seen, truth = np.array(seen), np.array(truth)

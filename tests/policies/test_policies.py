@@ -39,7 +39,7 @@ def trained(tmp_path_factory):
     model.learn(256)
     folder = tmp_path_factory.mktemp("policy")
     model.save(folder / "runner.zip")
-    onnx_path = policy_files.export_sb3(model, folder / "runner.onnx", role="runner", n_chasers=0, frame="world")
+    onnx_path = policy_files.export_sb3(model, folder / "runner.onnx", role="runner", n_chasers=0, frame="yaw")
     obs = np.array([env.reset(seed=s)[0] for s in range(8)] + [env.observation_space.sample() for _ in range(56)])
     env.close()
     return {"model": model, "zip": folder / "runner.zip", "onnx": onnx_path, "obs": obs, "folder": folder}
@@ -56,8 +56,8 @@ def test_sb3_zip_and_its_onnx_export_give_the_same_actions(trained):
     assert np.abs(zip_actions - expected).max() < 1e-6
     assert np.abs(onnx_actions - zip_actions).max() < 1e-5
     assert np.ptp(onnx_actions, axis=0).min() > 1e-3  # the actions depend on the observation
-    assert from_onnx.frame == from_zip.frame == "world"
-    assert policies.load(trained["zip"], role="runner", n_chasers=0, frame="yaw").frame == "yaw"
+    assert from_onnx.frame == from_zip.frame == "yaw"
+    assert policies.load(trained["zip"], role="runner", n_chasers=0, frame="world").frame == "world"
     assert from_onnx.act(obs[0]).shape == (1, 4)
 
 
@@ -167,8 +167,8 @@ def test_released_files_are_detected_and_checked():
         policies.load(RUNNER_ONNX, role="chaser")
     with pytest.raises(ValueError, match="n_chasers must be 2, got 3"):
         policies.load(CHASER_ONNX, role="chaser", n_chasers=3)
-    with pytest.raises(ValueError, match="stick_scale"):
-        policies.load(RUNNER_ONNX, role="runner", stick_scale=1.5)
+    with pytest.raises(ValueError, match=r"option\(s\) \['stick_scale'\] do not apply"):
+        policies.load(RUNNER_ONNX, role="runner", stick_scale=0.5)  # the hardware link's business, not the policy's
     with pytest.raises(TypeError, match="deterministic"):
         policies.load(RUNNER_ONNX, role="runner", deterministic="yes")
     with pytest.raises(ValueError, match="shape \\(batch, 9\\)"):
@@ -221,10 +221,11 @@ def test_released_chaser_observation_layout():
 @needs_released
 def test_released_action_mapping_on_unit_vectors():
     pi = policies.load(RUNNER_ONNX, role="runner")
-    # a[0] -> throttle (up), a[1] -> roll (right = -y), a[2] -> pitch (forward); half stick
-    assert pi.game_actions(np.eye(3)) == pytest.approx(np.array([[0, 0, 0.5, 0], [0, -0.5, 0, 0], [0.5, 0, 0, 0]]))
-    full = policies.load(RUNNER_ONNX, role="runner", act_dim=3, stick_scale=1.0)
-    assert full.game_actions(-np.eye(3)) == pytest.approx(np.array([[0, 0, -1.0], [0, 1.0, 0], [-1.0, 0, 0]]))
+    # a[0] -> throttle (up), a[1] -> roll (right = -y), a[2] -> pitch (forward); a released 1 is vmax, as for
+    # every policy in the simulator
+    assert pi.game_actions(np.eye(3)) == pytest.approx(np.array([[0, 0, 1.0, 0], [0, -1.0, 0, 0], [1.0, 0, 0, 0]]))
+    three = policies.load(RUNNER_ONNX, role="runner", act_dim=3)
+    assert three.game_actions(-np.eye(3)) == pytest.approx(np.array([[0, 0, -1.0], [0, 1.0, 0], [-1.0, 0, 0]]))
 
 
 @needs_released
