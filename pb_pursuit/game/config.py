@@ -10,6 +10,9 @@ from pb_pursuit.common.vocabulary import ACT_DIMS, FRAMES, PHYSICS, frame_width
 from pb_pursuit.core.arena import ArenaConfig
 
 YAW_SPAWNS = ("random", "zero")  # drones start with a uniform random heading, or all facing +x
+TOO_CLOSE = ("per_step", "per_approach")  # the too-close penalty on every step within d_eps, or once per approach
+CRASH_COSTS = ("remaining", "paper")  # a crash also costs what staying in could still have cost, or only -C2
+JUDGES = ("contact", "distance")  # outcomes from contacts only, or also from the flights' distances
 
 
 @dataclasses.dataclass(frozen=True)
@@ -26,6 +29,11 @@ class GameConfig:
     c1: float = 1000.0
     c2: float = 1000.0
     d_eps: float = 0.5
+    too_close: str = "per_step"
+    crash_cost: str = "remaining"
+    judge: str = "contact"
+    capture_distance: float = 0.35
+    arrival_distance: float = 0.20
     frame: str = "yaw"
     yaw_spawn: str = "random"
     velocities: bool = False
@@ -39,7 +47,8 @@ class GameConfig:
 
     def __post_init__(self):
         check_count("n_chasers", self.n_chasers)
-        for name in ("vmax", "omega_max", "w1", "c1", "c2", "d_eps", "spawn_separation", "spawn_clearance"):
+        for name in ("vmax", "omega_max", "w1", "c1", "c2", "d_eps", "spawn_separation", "spawn_clearance",
+                     "capture_distance", "arrival_distance"):
             check_positive(name, getattr(self, name))
         if self.runner_vmax is not None:
             check_positive("runner_vmax (or None: same as vmax)", self.runner_vmax)
@@ -47,6 +56,9 @@ class GameConfig:
         check_count("max_steps", self.max_steps, minimum=1)
         check_choice("frame", self.frame, FRAMES)
         check_choice("yaw_spawn", self.yaw_spawn, YAW_SPAWNS)
+        check_choice("too_close", self.too_close, TOO_CLOSE)
+        check_choice("crash_cost", self.crash_cost, CRASH_COSTS)
+        check_choice("judge", self.judge, JUDGES)
         if self.frame == "world" and not (self.yaw_spawn == "zero" and self.action_dim == 3):
             raise ValueError(f"frame='world' with yaw_spawn={self.yaw_spawn!r} and action_dim={self.action_dim} "
                              f"hides the heading: the actions move a drone in its own yaw frame, which a world-frame "

@@ -9,10 +9,23 @@ drones would cost more. Decisions the paper leaves open, taken here and tested i
   them C1, like a capture. Every outcome but "reached" is the chasers' success: sr_r + sr_c = 1.
 - A chaser touching a wall, floor, ceiling, the target or another chaser crashes: it pays -C2, its motors stop
   and it leaves the game (the episode goes on for the others).
-- The too-close penalty -C2 H(d_eps - d_min) is paid when a chaser comes closer than d_eps to a teammate,
-  once per approach: again only after it has been at least d_eps away. Paid every step, it would dwarf
-  every other term (C2 = 1000 against an existential -10 per step).
+- The too-close penalty -C2 H(d_eps - d_min): ``too_close="per_step"`` (the default) pays it on every step a
+  chaser is within d_eps of a teammate, as the paper's reward equation reads; ``"per_approach"`` pays it
+  once per approach (again only after the chaser has been at least d_eps away).
 - The runner's end-of-episode term C1 (1 - |p_rg,T| / |p_rg,0|) is paid at the timeout.
+- Crashing must not pay (``crash_cost="remaining"``, the default). Taken literally (``crash_cost="paper"``),
+  an agent that leaves the game stops paying the existential -w1/T_max, so crashing at step t returns
+  -C2 - 10 t against -10,000 for waiting out a timeout: a learner is paid to crash early, and a chaser also
+  escapes every too-close penalty it would still have incurred. So a crash also costs what staying in could
+  still have cost: the remaining step penalties, and for a chaser the most too-close penalties the remaining
+  steps allow; the runner's timeout term is held at >= -C2, so that a timeout far from the target is never
+  worse than a crash; and when the runner reaches the target, the chasers pay their remaining step penalties
+  (their failure must not pay more than a timeout). The hurry to reach is kept: reaching at step t still
+  returns C1 - 10 t. No agent's return is then higher for crashing than for any ending without a crash
+  (tests/game/test_referee.py enumerates them).
+- ``judge="distance"`` (the flights' rule, `flight-geometry`): a capture is also a chaser within
+  ``capture_distance`` (0.35 m) of the runner, an arrival also the runner within ``arrival_distance`` (0.20 m)
+  of the target's centre, beside the contacts (``judge="contact"``, the default).
 """
 from __future__ import annotations
 
@@ -76,13 +89,18 @@ class Referee:
                         hit.add(b)
             crashed = tuple(sorted(hit))
         captured = any(isinstance(b, int) and active[b] for b in runner_hits)
+        remaining = cfg.max_steps - step  # steps the episode could still have run
         if crashed:
             out = list(crashed)
-            rewards[out] -= cfg.c2
+            rewards[out] -= cfg.c2 + self._chaser_crash_cost(remaining)
             active[out] = False
             self._rewards[out] = 0.0
         if cfg.n_chasers > 1:
-            _charge_too_close(pos, active, self._apart, cfg.d_eps, cfg.c2, rewards)
+            _charge_too_close(pos, active, self._apart, cfg.d_eps, cfg.c2, cfg.too_close == "per_step", rewards)
+        if cfg.judge == "distance":
+            captured = captured or self._within_capture_distance(pos)
+            if self._within_arrival_distance(pos):
+                runner_hits.add("target")
 
         outcome = None
         if captured:
@@ -93,20 +111,46 @@ class Referee:
             outcome = "runner_crash"
         elif step >= cfg.max_steps:
             outcome = "timeout"
+        charges_remaining = cfg.crash_cost == "remaining"
         if outcome == "reached":
             rewards[0] += cfg.c1
+            if charges_remaining:  # the chasers failed: they pay the step penalties they would still have paid
+                rewards[1:][active[1:]] += remaining * cfg.step_penalty
         elif outcome in ("captured", "runner_crash"):
-            rewards[0] -= cfg.c2
+            rewards[0] -= cfg.c2 - (remaining * cfg.step_penalty if charges_remaining else 0.0)
             rewards[1:][active[1:]] += cfg.c1
         elif outcome == "timeout":
-            rewards[0] += cfg.c1 * (1.0 - np.linalg.norm(self.target - pos[0]) / self.start_distance)
+            progress = cfg.c1 * (1.0 - np.linalg.norm(self.target - pos[0]) / self.start_distance)
+            rewards[0] += max(progress, -cfg.c2) if charges_remaining else progress
         return StepResult(rewards, outcome, crashed)
+
+    def _chaser_crash_cost(self, remaining: int) -> float:
+        """What a chaser that crashes with ``remaining`` steps to go pays beyond C2 (``crash_cost="remaining"``):
+        the step penalties it would still have paid, and the most too-close penalties it could still have
+        incurred (one a step per step, one every other step per approach), so that no crash pays better than
+        staying in the game whatever happens next."""
+        cfg = self.config
+        if cfg.crash_cost != "remaining":
+            return 0.0
+        too_close = 0.0
+        if cfg.n_chasers > 1:
+            too_close = cfg.c2 * (remaining if cfg.too_close == "per_step" else remaining // 2)
+        return remaining * -cfg.step_penalty + too_close
+
+    def _within_capture_distance(self, pos) -> bool:
+        """A chaser still in the game within ``capture_distance`` of the runner (centre to centre)."""
+        gaps = np.linalg.norm(pos[1:] - pos[0], axis=1)
+        return bool(np.any(gaps[self.active[1:]] < self.config.capture_distance))
+
+    def _within_arrival_distance(self, pos) -> bool:
+        """The runner's centre within ``arrival_distance`` of the target box's centre."""
+        return bool(np.linalg.norm(pos[0] - self.target) < self.config.arrival_distance)
 
 
 @numba.njit(cache=True)
-def _charge_too_close(pos, active, apart, d_eps, c2, rewards):
-    """Charge c2 to every chaser in the game now within d_eps of a teammate in the game that was apart from all
-    of them after the previous step (``apart``, updated)."""
+def _charge_too_close(pos, active, apart, d_eps, c2, per_step, rewards):
+    """Charge c2 to every chaser in the game now within d_eps of a teammate in the game: every such step with
+    ``per_step``, else only when it was apart from all of them after the previous step (``apart``, updated)."""
     n = pos.shape[0]
     for i in range(1, n):
         close = False
@@ -114,6 +158,6 @@ def _charge_too_close(pos, active, apart, d_eps, c2, rewards):
             if j != i and active[i] and active[j]:
                 dx, dy, dz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
                 close = close or math.sqrt(dx * dx + dy * dy + dz * dz) < d_eps
-        if close and apart[i]:
+        if close and (per_step or apart[i]):
             rewards[i] -= c2
         apart[i] = not close

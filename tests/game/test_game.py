@@ -35,28 +35,37 @@ def run(env, actions_for, steps=1000):
 def test_runner_next_to_the_target_reaches_it(make_game):
     env = make_game(n_chasers=1, scenario=placed([0, 0.6, 1], [0, 0, 1], [[-2, -2, 2]]))
     env.reset(seed=0)
-    rewards, terms, _, infos, _ = run(env, lambda a: np.array([0, 1, 0, 0]) if a == "runner" else np.zeros(4))
+    rewards, terms, _, infos, totals = run(env, lambda a: np.array([0, 1, 0, 0]) if a == "runner" else np.zeros(4))
     assert infos["runner"]["outcome"] == infos["chaser_0"]["outcome"] == "reached"
     assert all(terms.values())
-    assert rewards["runner"] == pytest.approx(-10 + 1000)
-    assert rewards["chaser_0"] == pytest.approx(-10)
+    steps = env._steps
+    assert rewards["runner"] == pytest.approx(-10 + 1000) and totals["runner"] == pytest.approx(1000 - 10 * steps)
+    assert totals["chaser_0"] == pytest.approx(-10000)  # the chasers failed: their remaining step penalties too
 
 
 def test_chaser_flown_into_the_runner_captures(make_game):
     env = make_game(n_chasers=2, scenario=placed([2, 2, 2], [0, 0, 1], [[0.8, 0, 1], [-2, -2, 2]]))
     env.reset(seed=0)
-    rewards, _, _, infos, _ = run(env, lambda a: np.array([-1, 0, 0, 0]) if a == "chaser_0" else np.zeros(4))
+    rewards, _, _, infos, totals = run(env, lambda a: np.array([-1, 0, 0, 0]) if a == "chaser_0" else np.zeros(4))
     assert infos["runner"]["outcome"] == "captured"
-    assert rewards["runner"] == pytest.approx(-10 - 1000)
+    assert totals["runner"] == pytest.approx(-10000 - 1000)  # the remaining step penalties with the crash
     assert rewards["chaser_0"] == rewards["chaser_1"] == pytest.approx(-10 + 1000)
 
 
 def test_runner_into_a_wall_crashes_and_the_chasers_win(make_game):
     env = make_game(n_chasers=1, scenario=placed([-2, -2, 2], [2.0, 0, 1], [[-2, 2, 2]]))
     env.reset(seed=0)
-    rewards, _, _, infos, _ = run(env, lambda a: np.array([1, 0, 0, 0]) if a == "runner" else np.zeros(4))
+    rewards, _, _, infos, totals = run(env, lambda a: np.array([1, 0, 0, 0]) if a == "runner" else np.zeros(4))
     assert infos["runner"]["outcome"] == "runner_crash"
-    assert rewards["runner"] == pytest.approx(-1010) and rewards["chaser_0"] == pytest.approx(990)
+    assert totals["runner"] == pytest.approx(-11000) and rewards["chaser_0"] == pytest.approx(990)
+
+
+def test_the_paper_literal_crash_costs_only_c2(make_game):
+    env = make_game(n_chasers=1, crash_cost="paper", scenario=placed([-2, -2, 2], [2.0, 0, 1], [[-2, 2, 2]]))
+    env.reset(seed=0)
+    rewards, _, _, infos, totals = run(env, lambda a: np.array([1, 0, 0, 0]) if a == "runner" else np.zeros(4))
+    assert infos["runner"]["outcome"] == "runner_crash"
+    assert rewards["runner"] == pytest.approx(-1010) and totals["runner"] == pytest.approx(-1000 - 10 * env._steps)
 
 
 def test_idle_episode_times_out_with_the_distance_term(make_game):
@@ -77,7 +86,9 @@ def test_chaser_into_a_wall_pays_and_leaves_the_game(make_game):
                                             for a in env.agents})
         if terms.get("chaser_0"):
             break
-    assert rewards["chaser_0"] == pytest.approx(-10 - 1000) and rewards["runner"] == pytest.approx(-10)
+    remaining = 1000 - env._steps  # its step penalties and the most too-close penalties it could still have paid
+    assert rewards["chaser_0"] == pytest.approx(-10 - 1000 - remaining * (10 + 1000))
+    assert rewards["runner"] == pytest.approx(-10)
     assert env.agents == ["runner", "chaser_1"]
     for _ in range(10):  # the motors spin down through their lag
         _, rewards, _, _, _ = env.step({a: np.zeros(4) for a in env.agents})
@@ -85,8 +96,9 @@ def test_chaser_into_a_wall_pays_and_leaves_the_game(make_game):
     assert np.all(env.sim.state.rpm[1] < 100)  # motors cut
 
 
-def test_too_close_penalty_is_paid_once_per_approach(make_game):
-    env = make_game(n_chasers=2, scenario=placed([-2, -2, 2], [2, 2, 1], [[0, 0, 1], [0.6, 0, 1]]))
+@pytest.mark.parametrize("too_close", ["per_step", "per_approach"])
+def test_too_close_penalty_per_step_as_the_paper_or_once_per_approach(make_game, too_close):
+    env = make_game(n_chasers=2, too_close=too_close, scenario=placed([-2, -2, 2], [2, 2, 1], [[0, 0, 1], [0.6, 0, 1]]))
     env.reset(seed=0)
     paid = []
     for k in range(48):
@@ -96,8 +108,12 @@ def test_too_close_penalty_is_paid_once_per_approach(make_game):
         paid.append(rewards["chaser_0"])
     gap = np.linalg.norm(env.sim.state.pos[1] - env.sim.state.pos[2])
     assert 0.3 < gap < 0.5
-    assert sum(r < -500 for r in paid) == 1  # came within 0.5 m once, stayed there
-    assert paid[-1] == pytest.approx(-10)
+    charged = [k for k, r in enumerate(paid) if r < -500]
+    if too_close == "per_approach":
+        assert len(charged) == 1 and paid[-1] == pytest.approx(-10)  # came within 0.5 m once, stayed there
+    else:  # from the step it came within 0.5 m to the end, every step
+        assert charged == list(range(charged[0], 48)) and 10 < len(charged) < 40
+        assert paid[-1] == pytest.approx(-1010)
 
 
 def test_observations_match_true_positions(make_game):
