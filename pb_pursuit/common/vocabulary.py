@@ -14,6 +14,12 @@ OBSTACLES = ("wall", "floor", "ceiling")
 # The Simulator's physics models: "pyb" is thrust and yaw torque only; "drag", "downwash" and "ground" add
 # that one effect; "full" adds all three (`pb_pursuit.core.kernel.PHYSICS_FLAGS` maps them to kernel flags).
 PHYSICS = ("pyb", "drag", "downwash", "ground", "full")
+# The drone dynamics a game is played with: "tello" (the Tello-like response, full aerodynamics) or "paper" (the
+# paper's Unity drones: near-ideal velocity tracking, 100 g, no aerodynamic effects); see
+# `pb_pursuit.core.params.DYNAMICS`.
+DYNAMICS = ("tello", "paper")
+# the physics model each dynamics preset flies with unless ``physics=`` says otherwise
+DYNAMICS_PHYSICS = {"tello": "full", "paper": "pyb"}
 
 
 def frame_width(role: str, n_chasers: int, velocities: bool) -> int:

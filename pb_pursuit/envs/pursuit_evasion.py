@@ -31,8 +31,13 @@ omega_max). ``action_dim=3`` drops the yaw rate (held at 0), like the authors' r
 Every step, each agent still in the game: -w1 / T_max. Runner: +C1 on reaching the target, -C2 on a crash
 (a chaser, a wall, the floor or the ceiling), C1 (1 - |p_rg,T| / |p_rg,0|) at the timeout. Chaser i: +C1
 when the team captures the runner or drives it into a wall, -C2 when it crashes (wall, floor, ceiling, target
-or a teammate: it then leaves the game), -C2 when it comes closer than d_eps to a teammate (once per approach).
-See `pb_pursuit.game.referee` for why each open case was decided so.
+or a teammate: it then leaves the game), -C2 on every step it is closer than d_eps to a teammate (the paper's
+Heaviside term; ``too_close="per_approach"``: once per approach). With ``crash_cost="remaining"`` (the
+default) a crash also costs what staying in could still have cost (the remaining step penalties, and for a
+chaser the most too-close penalties left), the runner's timeout term is held at >= -C2 and the chasers pay
+their remaining step penalties when the runner reaches, so that crashing never pays; ``crash_cost="paper"``
+is the literal rule, under which a learner is paid to crash early. See `pb_pursuit.game.referee` for why each
+open case was decided so.
 
 ## Starting state
 Scenario "random": target, runner and chasers uniform in the room, at least ``spawn_clearance`` (0.4 m) from
@@ -68,7 +73,15 @@ n_chasers=2, scenario="random", render_mode=None, camera=None, params=None (the 
 the shipped tello.urdf, a TelloParams, or the path of a `pb-pursuit calibrate` YAML; randomisation is centred
 on them), randomization=None, latency=None, seed via reset(seed=...), and every GameConfig field:
 vmax, runner_vmax, omega_max, action_dim, max_steps, w1, c1, c2, d_eps, frame, yaw_spawn, velocities, history,
-spawn_clearance, spawn_separation, physics ("full"), pyb_hz (240), ctrl_hz (48), arena.
+spawn_clearance, spawn_separation, dynamics ("tello" or "paper", below), physics (the dynamics' own: "full"
+for "tello", "pyb" for "paper"), pyb_hz (240), ctrl_hz (48), arena, too_close, crash_cost, judge,
+capture_distance, arrival_distance.
+
+## Dynamics
+``dynamics="tello"`` (the default): the Tello-like onboard response (`pb_pursuit.core.controller`) with drag,
+downwash and ground effect. ``dynamics="paper"``: the paper's Unity drones, which follow the commanded velocity
+almost perfectly, weigh 100 g and feel no aerodynamic effect (`pb_pursuit.core.params.DYNAMICS`,
+``physics="pyb"``). Every experiment can be run both ways.
 """
 from __future__ import annotations
 
@@ -85,7 +98,7 @@ from pettingzoo.utils import parallel_to_aec
 
 from pb_pursuit import game
 from pb_pursuit.core.camera import Camera
-from pb_pursuit.core.params import as_params
+from pb_pursuit.core.params import DYNAMICS, as_params
 from pb_pursuit.core.simulator import Simulator
 from pb_pursuit.perturb.perturbations import Perturbations
 
@@ -138,7 +151,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self.camera = camera if camera is not None else Camera.overlooking(cfg.arena)
         self.possible_agents = ["runner"] + [f"chaser_{i}" for i in range(cfg.n_chasers)]
         self.agents = []
-        base = as_params(params)
+        base = as_params(params).replace(**DYNAMICS[cfg.dynamics])
         params = [base.replace(vmax=float(v), yaw_rate_max=cfg.omega_max) for v in cfg.speed_limits]
         self.perturbations = Perturbations(randomization, latency, params, cfg.pyb_hz, cfg.ctrl_hz)
         self._next_perturbations = None  # set_perturbations' settings, taken up at the next reset

@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 
 from pb_pursuit.common.checks import check_choice, check_count, check_positive, check_switch
-from pb_pursuit.common.vocabulary import ACT_DIMS, FRAMES, PHYSICS, frame_width
+from pb_pursuit.common.vocabulary import ACT_DIMS, DYNAMICS, DYNAMICS_PHYSICS, FRAMES, PHYSICS, frame_width
 from pb_pursuit.core.arena import ArenaConfig
 
 YAW_SPAWNS = ("random", "zero")  # drones start with a uniform random heading, or all facing +x
@@ -40,7 +40,8 @@ class GameConfig:
     history: int = 1
     spawn_clearance: float = 0.4
     spawn_separation: float = 1.0
-    physics: str = "full"
+    dynamics: str = "tello"
+    physics: str | None = None  # None: the dynamics preset's ("full" for "tello", "pyb" for "paper")
     pyb_hz: int = 240
     ctrl_hz: int = 48
     arena: ArenaConfig = ArenaConfig()
@@ -68,6 +69,9 @@ class GameConfig:
         check_count("history", self.history, minimum=1)
         check_count("pyb_hz [Hz]", self.pyb_hz, minimum=1)
         check_count("ctrl_hz [Hz]", self.ctrl_hz, minimum=1)
+        check_choice("dynamics", self.dynamics, DYNAMICS)
+        if self.physics is None:
+            object.__setattr__(self, "physics", DYNAMICS_PHYSICS[self.dynamics])
         check_choice("physics", self.physics, PHYSICS)
 
     @property
