@@ -17,7 +17,7 @@ from pb_pursuit.cli.output import add_json_option, console, fail, progress, writ
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.common.atomic_write import atomic_path
 from pb_pursuit.common.checks import check_count
-from pb_pursuit.common.vocabulary import PHYSICS
+from pb_pursuit.common.vocabulary import PHYSICS, SCENARIO_NAMES
 from pb_pursuit.core.camera import Camera
 
 log = logging.getLogger(__name__)
@@ -108,7 +108,7 @@ def register(sub) -> None:
     parser.add_argument("--runner", default="apf", help="runner policy spec for pb_pursuit.policies.load (apf)")
     parser.add_argument("--chasers", default="pid", help="chaser policy spec for pb_pursuit.policies.load (pid)")
     parser.add_argument("--n-chasers", type=int, default=2)
-    parser.add_argument("--scenario", default="random", choices=("random", "paper-test"))
+    parser.add_argument("--scenario", default="random", choices=SCENARIO_NAMES)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--physics", default="full", choices=PHYSICS)
     parser.add_argument("--max-steps", type=int, default=1000, help="episode length limit (control steps)")

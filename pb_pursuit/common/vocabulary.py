@@ -14,6 +14,8 @@ OBSTACLES = ("wall", "floor", "ceiling")
 # The Simulator's physics models: "pyb" is thrust and yaw torque only; "drag", "downwash" and "ground" add
 # that one effect; "full" adds all three (`pb_pursuit.core.kernel.PHYSICS_FLAGS` maps them to kernel flags).
 PHYSICS = ("pyb", "drag", "downwash", "ground", "full")
+# The scenarios a game can start its episodes from (`pb_pursuit.game.scenarios.SCENARIOS`)
+SCENARIO_NAMES = ("random", "paper-test", "flight-geometry")
 # The drone dynamics a game is played with: "tello" (the Tello-like response, full aerodynamics) or "paper" (the
 # paper's Unity drones: near-ideal velocity tracking, 100 g, no aerodynamic effects); see
 # `pb_pursuit.core.params.DYNAMICS`.

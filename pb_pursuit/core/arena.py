@@ -11,16 +11,30 @@ import numpy as np
 class ArenaConfig:
     """A ``size`` = (width x, length y, height z) room [m] with walls ``wall_thickness`` thick, Z up.
 
-    The target box starts at ``target_position`` (its centre); `Simulator.reset(..., target=...)` moves it.
-    The defaults are the paper's 5 x 5 x 3 m room with the 20 cm box resting in a corner.
+    The target box, ``target_size`` (x, y, z) [m], starts at ``target_position`` (its centre);
+    `Simulator.reset(..., target=...)` moves it. The defaults are the paper's 5 x 5 x 3 m room with the
+    20 cm box resting in a corner.
     """
 
     size: tuple = (5.0, 5.0, 3.0)
     wall_thickness: float = 0.1
     target_position: tuple = (2.0, 2.0, 0.1)
-    target_half_extent: float = 0.1
+    target_size: tuple = (0.2, 0.2, 0.2)
+
+    @property
+    def target_half_extents(self) -> np.ndarray:
+        """Half sizes (3,) of the target box [m]."""
+        return 0.5 * np.asarray(self.target_size, dtype=float)
+
+    @property
+    def target_half_extent(self) -> float:
+        """The largest half size of the target box [m]: the margin that keeps it inside the room whatever
+        its orientation."""
+        return float(self.target_half_extents.max())
 
     def __post_init__(self):
+        if len(self.target_size) != 3 or not all(np.isfinite(s) and s > 0 for s in self.target_size):
+            raise ValueError(f"ArenaConfig.target_size must be three positive lengths [m], got {self.target_size!r}")
         if len(self.size) != 3 or not all(np.isfinite(s) and s > 0 for s in self.size):
             raise ValueError(f"ArenaConfig.size must be three positive lengths [m], got {self.size!r}")
         if not (np.isfinite(self.wall_thickness) and self.wall_thickness > 0):

@@ -25,6 +25,8 @@ from pb_pursuit.core.params import GRAVITY, per_drone_params
 
 RUNNER_COLOR = (0.95, 0.95, 0.95, 1.0)
 CHASER_COLOR = (0.15, 0.35, 0.95, 1.0)
+TARGET_COLOR = (0.85, 0.1, 0.1, 1.0)
+TAGGED_TARGET_SIZE = (0.2, 0.2, 0.2)  # the box that target_box.urdf models, AprilTag on its four side faces
 # Collision filter groups: the room and the target touch only drones (never each other, which would cost a
 # narrow-phase test per substep); ground-effect rays see only the room and the target. Drones take group 1
 # because a ray belongs to group 1 and a body is only hit by rays its mask admits.
@@ -119,10 +121,9 @@ class Simulator:
                                          if label == "floor" else (0.92, 0.92, 0.9, 0.3), physicsClientId=c)
             body = p.createMultiBody(0, shape, visual, centre, physicsClientId=c)
             self._labels[body] = label
-        self.target_id = p.loadURDF(str(urdf_path("target_box.urdf")), self.arena.target_position,
-                                    useFixedBase=True, physicsClientId=c)
+        self.target_id = self._build_target()
         self._labels[self.target_id] = "target"
-        self._target_top = self.arena.target_position[2] + self.arena.target_half_extent
+        self._target_top = self.arena.target_position[2] + float(self.arena.target_half_extents[2])
         for body in self._labels:
             p.setCollisionFilterGroupMask(body, -1, _STATIC_GROUP, _DRONE_GROUP, physicsClientId=c)
         tello = str(urdf_path("tello.urdf"))
@@ -138,6 +139,18 @@ class Simulator:
             p.changeVisualShape(body, -1, rgbaColor=color, physicsClientId=c)
             self._labels[body] = i
             self.drone_ids.append(body)
+
+    def _build_target(self) -> int:
+        """The target box: the shipped 20 cm cube with its AprilTag faces, or a plain red box of the arena's
+        ``target_size`` when that differs (the flights' 20 x 30 x 20 cm parcel)."""
+        c = self._client
+        if np.allclose(self.arena.target_size, TAGGED_TARGET_SIZE):
+            return p.loadURDF(str(urdf_path("target_box.urdf")), self.arena.target_position, useFixedBase=True,
+                              physicsClientId=c)
+        half = self.arena.target_half_extents.tolist()
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
+        visual = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=TARGET_COLOR, physicsClientId=c)
+        return p.createMultiBody(0, shape, visual, self.arena.target_position, physicsClientId=c)
 
     def _default_positions(self):
         return np.column_stack([np.linspace(-0.5, 0.5, self.n_drones) * (self.n_drones > 1),
@@ -164,7 +177,7 @@ class Simulator:
                                  f"{target.tolist()}")
             p.resetBasePositionAndOrientation(self.target_id, target.tolist(), (0, 0, 0, 1),
                                               physicsClientId=self._client)
-            self._target_top = float(target[2]) + self.arena.target_half_extent
+            self._target_top = float(target[2]) + float(self.arena.target_half_extents[2])
         for body, pos, yaw, vel in zip(self.drone_ids, positions, yaws, velocities):
             quat = p.getQuaternionFromEuler((0.0, 0.0, float(yaw)))
             p.resetBasePositionAndOrientation(body, pos.tolist(), quat, physicsClientId=self._client)

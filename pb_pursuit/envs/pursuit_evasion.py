@@ -43,8 +43,11 @@ open case was decided so.
 Scenario "random": target, runner and chasers uniform in the room, at least ``spawn_clearance`` (0.4 m) from
 every surface and ``spawn_separation`` (1 m) apart, yaws uniform (``yaw_spawn="zero"``: all 0); velocities
 zero, motors at hover.
-"paper-test": the paper's fixed target and runner (shifted into the room, see `pb_pursuit.game.scenarios`), chasers
-random. A callable (rng, config) -> `pb_pursuit.game.Spawn` is a custom scenario.
+"paper-test": the paper's fixed target and runner (shifted into the room, see `pb_pursuit.game.scenarios`),
+chasers random. "flight-geometry" (or `pb_pursuit.game.FlightGeometry(angle=, point=)`): the paper's flights,
+in their 8 x 7 x 4 m room with the 20 x 30 x 20 cm box, the chasers mirrored about the runner-target line and
+outcomes judged by distance as the flights were; the scenario brings that room and rule unless ``arena=`` or
+``judge=`` are given. A callable (rng, config) -> `pb_pursuit.game.Spawn` is a custom scenario.
 
 ## Episode end
 Terminated for all on "reached", "captured" or "runner_crash"; truncated for all at max_steps ("timeout");
@@ -143,8 +146,10 @@ class PursuitEvasionEnv(ParallelEnv):
             raise ValueError(f"render_mode must be None or one of {list(RENDER_MODES)}, got {render_mode!r}")
         if camera is not None and not isinstance(camera, Camera):
             raise TypeError(f"camera must be a pb_pursuit.core.camera.Camera or None, got {type(camera).__name__}")
-        self.config = cfg = game.GameConfig(n_chasers=n_chasers, **game_config)
-        self.spawner = game.scenario_spawner(scenario)
+        self.scenario = game.resolve_scenario(scenario)
+        self.config = cfg = game.GameConfig(n_chasers=n_chasers, **{**dict(self.scenario.settings), **game_config})
+        self.scenario.check(cfg)
+        self.spawner = self.scenario.spawn
         if render_mode == "human":
             _require_display()
         self.render_mode = render_mode

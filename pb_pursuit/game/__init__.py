@@ -9,18 +9,23 @@ from pb_pursuit.game.config import GameConfig
 from pb_pursuit.game.observations import FrameHistory, ObservationLayout
 from pb_pursuit.game.referee import Referee, StepResult
 from pb_pursuit.game.scenarios import (
-                                       PAPER_TEST_NOISE,
-                                       PAPER_TEST_RUNNER,
-                                       PAPER_TEST_SHIFT,
-                                       PAPER_TEST_TARGET,
-                                       SCENARIOS,
-                                       Spawn,
-                                       paper_test_spawn,
-                                       random_spawn,
-                                       scenario_spawner,
+    FLIGHT_ANGLES,
+    FLIGHT_ARENA,
+    FLIGHT_POINTS,
+    PAPER_TEST_NOISE,
+    PAPER_TEST_RUNNER,
+    PAPER_TEST_SHIFT,
+    PAPER_TEST_TARGET,
+    SCENARIOS,
+    FlightGeometry,
+    Scenario,
+    Spawn,
+    paper_test_spawn,
+    random_spawn,
+    resolve_scenario,
 )
 
-__all__ = ["ACT_DIMS", "FRAMES", "OBSTACLES", "OUTCOMES", "PAPER_TEST_NOISE", "PAPER_TEST_RUNNER",
-           "PAPER_TEST_SHIFT", "PAPER_TEST_TARGET", "ROLES", "SCENARIOS", "FrameHistory", "GameConfig",
-           "ObservationLayout", "Referee", "Spawn", "StepResult", "frame_width", "paper_test_spawn", "random_spawn",
-           "scenario_spawner"]
+__all__ = ["ACT_DIMS", "FLIGHT_ANGLES", "FLIGHT_ARENA", "FLIGHT_POINTS", "FRAMES", "OBSTACLES", "OUTCOMES",
+           "PAPER_TEST_NOISE", "PAPER_TEST_RUNNER", "PAPER_TEST_SHIFT", "PAPER_TEST_TARGET", "ROLES", "SCENARIOS",
+           "FlightGeometry", "FrameHistory", "GameConfig", "ObservationLayout", "Referee", "Scenario", "Spawn",
+           "StepResult", "frame_width", "paper_test_spawn", "random_spawn", "resolve_scenario"]

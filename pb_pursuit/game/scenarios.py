@@ -1,4 +1,5 @@
-"""Where episodes start: the scenarios by name ("random", "paper-test") and the custom-spawn hook."""
+"""Where episodes start: the scenarios by name ("random", "paper-test", "flight-geometry") and the custom-spawn
+hook."""
 from __future__ import annotations
 
 import dataclasses
@@ -7,6 +8,8 @@ from typing import cast
 
 import numpy as np
 
+from pb_pursuit.common.checks import check_count
+from pb_pursuit.core.arena import ArenaConfig
 from pb_pursuit.game.config import GameConfig
 
 
@@ -70,17 +73,90 @@ def paper_test_spawn(rng: np.random.Generator, config: GameConfig) -> Spawn:
     return Spawn(target, runner, chasers, base.yaws)
 
 
-SCENARIOS: dict[str, Callable[[np.random.Generator, GameConfig], Spawn]] = {
-    "random": random_spawn,
-    "paper-test": paper_test_spawn,
+# The flights of the paper's "Physical Experiments": an 8 x 7 x 4 m enclosure, the 20 x 30 x 20 cm parcel box
+# fixed at FLIGHT_TARGET, the runner at FLIGHT_RUNNER with noise, and the two chasers mirrored about the line of
+# sight (runner to target) on lines at FLIGHT_ANGLES to it, starting at equally spaced points along each line.
+# The paper gives neither the points nor the runner's noise: FLIGHT_POINTS are this project's choice, from
+# where two 30 cm colliders no longer overlap on the 10 degree line (2 d sin(10) > 0.5 m) to just short of
+# the target, and the runner's noise is a 0.1 m ball.
+FLIGHT_ARENA = ArenaConfig(size=(8.0, 7.0, 4.0), target_position=(-2.0, 0.8, 1.0), target_size=(0.2, 0.3, 0.2))
+FLIGHT_TARGET = np.array([-2.0, 0.8, 1.0])
+FLIGHT_RUNNER = np.array([0.45, 1.3, 1.0])
+FLIGHT_RUNNER_NOISE = 0.1
+FLIGHT_ANGLES = (60.0, 40.0, 30.0, 22.5, 15.0, 10.0)  # degrees from the line of sight
+FLIGHT_POINTS = (1.5, 1.75, 2.0, 2.25)  # distances [m] from the runner along each line
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A named way to start episodes: ``spawn(rng, config) -> Spawn``, and the game settings it brings
+    (``settings``, (name, value) pairs such as its room) unless the game is given them explicitly."""
+
+    name: str
+    spawn: Callable[[np.random.Generator, GameConfig], Spawn]
+    settings: tuple = ()
+
+    def check(self, config: GameConfig) -> None:
+        """ValueError if the scenario cannot start a game of ``config`` (every game, here)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FlightGeometry:
+    """The flights' geometry (the constants above): chasers on the ``angle`` [deg] line at point ``point``
+    (an index into FLIGHT_POINTS), each drawn per episode where None; judged by distance as the flights were
+    (capture within 0.35 m, arrival within 0.20 m of the box's centre; the authors' flight script used 0.35 m
+    for the arrival too)."""
+
+    angle: float | None = None
+    point: int | None = None
+    name = "flight-geometry"
+    settings = (("arena", FLIGHT_ARENA), ("judge", "distance"))
+
+    def __post_init__(self):
+        if self.angle is not None and not (isinstance(self.angle, (int, float)) and not isinstance(self.angle, bool)
+                                           and 0 < self.angle < 90):
+            raise ValueError(f"angle must be in (0, 90) degrees from the line of sight (the flights flew "
+                             f"{list(FLIGHT_ANGLES)}), or None to draw one of those; got {self.angle!r}")
+        if self.point is not None:
+            check_count(f"point (an index into the start points {list(FLIGHT_POINTS)} m)", self.point,
+                        maximum=len(FLIGHT_POINTS) - 1)
+
+    def check(self, config: GameConfig) -> None:
+        """ValueError unless the game has the flights' two chasers."""
+        if config.n_chasers != 2:
+            raise ValueError(f"the flight geometry places two chasers mirrored about the line of sight; "
+                             f"n_chasers must be 2, got {config.n_chasers}")
+
+    def spawn(self, rng: np.random.Generator, config: GameConfig) -> Spawn:
+        direction = rng.normal(size=3)
+        runner = FLIGHT_RUNNER + direction / np.linalg.norm(direction) * FLIGHT_RUNNER_NOISE * rng.uniform() ** (1 / 3)
+        angle = self.angle if self.angle is not None else FLIGHT_ANGLES[rng.integers(len(FLIGHT_ANGLES))]
+        distance = FLIGHT_POINTS[self.point if self.point is not None else rng.integers(len(FLIGHT_POINTS))]
+        sight = FLIGHT_TARGET[:2] - runner[:2]
+        sight /= np.linalg.norm(sight)
+        chasers = []
+        for side in (1.0, -1.0):
+            c, s = np.cos(np.radians(side * angle)), np.sin(np.radians(side * angle))
+            along = np.array([c * sight[0] - s * sight[1], s * sight[0] + c * sight[1]])
+            chasers.append(np.array([*(runner[:2] + distance * along), runner[2]]))
+        return Spawn(FLIGHT_TARGET.copy(), runner, np.array(chasers), spawn_yaws(rng, config))
+
+
+SCENARIOS = {
+    "random": Scenario("random", random_spawn),
+    "paper-test": Scenario("paper-test", paper_test_spawn),
+    "flight-geometry": FlightGeometry(),
 }
 
 
-def scenario_spawner(scenario) -> Callable[[np.random.Generator, GameConfig], Spawn]:
-    """A scenario name from SCENARIOS or a callable (rng, config) -> Spawn (the custom-spawn hook)."""
+def resolve_scenario(scenario):
+    """The scenario ``scenario`` names: a name from SCENARIOS, a `Scenario` or `FlightGeometry`, or a callable
+    (rng, config) -> Spawn (the custom-spawn hook, bringing no settings)."""
+    if isinstance(scenario, (Scenario, FlightGeometry)):
+        return scenario
+    if isinstance(scenario, str) and scenario in SCENARIOS:
+        return SCENARIOS[scenario]
     if callable(scenario):
-        return cast(Callable[[np.random.Generator, GameConfig], Spawn], scenario)
-    if scenario not in SCENARIOS:
-        raise ValueError(f"scenario must be one of {sorted(SCENARIOS)} or a callable (rng, config) -> Spawn, "
-                         f"got {scenario!r}")
-    return SCENARIOS[scenario]
+        return Scenario("custom", cast(Callable[[np.random.Generator, GameConfig], Spawn], scenario))
+    raise ValueError(f"scenario must be one of {sorted(SCENARIOS)}, a Scenario or a callable (rng, config) -> "
+                     f"Spawn, got {scenario!r}")
