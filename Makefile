@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml setup.py
 	$(BIN)/pip install --quiet --upgrade pip setuptools wheel
 	# torch first, pinned to the CPU build on this project's machines: a bare requirement pulls CUDA (GBs)
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[dev,train]'
+	$(BIN)/pip install --quiet -e '.[dev,train,ray]'
 	touch $(STAMP)
 
 run: $(STAMP)

@@ -22,7 +22,7 @@ _PUBLIC = {
     "Simulator": "pb_pursuit.core.simulator",
     "TelloParams": "pb_pursuit.core.params",
 }
-_SUBMODULES = ("pursuit_evasion_v0", "common", "core", "game", "policies", "perturb", "envs", "sysid", "cli",
+_SUBMODULES = ("pursuit_evasion_v0", "common", "core", "game", "policies", "perturb", "envs", "sysid", "eval", "cli",
                "training", "sim2real", "urdf")
 __all__ = sorted(_PUBLIC) + ["pursuit_evasion_v0"]
 

@@ -20,6 +20,7 @@ LAYERS = (
     ("pb_pursuit.perturb",),
     ("pb_pursuit.envs",),
     ("pb_pursuit.sysid",),
+    ("pb_pursuit.eval",),
     ("pb_pursuit.training", "pb_pursuit.sim2real"),
     ("pb_pursuit.cli",),
 )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 from rich.console import Console
 from rich.markup import escape
@@ -32,6 +33,21 @@ def write_result(args, data) -> None:
     """Write ``data`` as JSON to ``args.json`` when the subcommand was given ``--json PATH``."""
     if getattr(args, "json", None):
         write_json(args.json, data)
+
+
+def check_outputs(args) -> None:
+    """ValueError before any work when ``--json`` cannot be written: a folder, or a path under a regular file."""
+    path = getattr(args, "json", None)
+    if not path:
+        return
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"--json {path} is a folder; give the path of a file")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"--json {path}: {parent} is a file, not a folder")
+            break
 
 
 def add_json_option(parser, what: str) -> None:

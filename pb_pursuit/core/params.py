@@ -178,12 +178,12 @@ class TelloParams:
 # Parameter changes of each dynamics preset (`pb_pursuit.common.vocabulary.DYNAMICS`) on top of the drone's own.
 # "paper": the paper's Unity drones "precisely following" the velocity commands (its "high-bandwidth
 # controller") with the 100 g of its Table I: fast reference model (20 ms), stiff tracking, attitude and rate
-# loops and motors; the tilt limit raised so that the acceleration is limited only by what 100 g on Tello motors
-# can do (a 1 m/s step reaches 63% in about 0.15 s, a vertical one in 0.08 s, a yaw-rate one in 0.02 s).
+# loops and motors, and a tilt limit of 34 degrees (the Tello's 20 raised as far as a 30 cm collider starting
+# 0.2 m above the floor, the paper test's runner, clears it while accelerating).
 DYNAMICS = {
     "tello": {},
     "paper": {"mass": 0.1, "vel_tau_xy": 0.02, "vel_tau_z": 0.02, "vel_tau_yaw": 0.02, "vel_track_gain": 8.0,
-              "vel_ki": 4.0, "att_gain": 40.0, "rate_gain_rp": 120.0, "rate_gain_yaw": 40.0, "max_tilt": 0.9,
+              "vel_ki": 4.0, "att_gain": 40.0, "rate_gain_rp": 120.0, "rate_gain_yaw": 40.0, "max_tilt": 0.6,
               "motor_tau": 0.005},
 }
 

@@ -1,0 +1,94 @@
+"""Where the episodes run: in this process, on a local process pool (a worker per process, each keeping its
+game between episodes), or on Ray (an actor per worker, episodes sent in batches so that Ray's per-task
+overhead stays small). Every backend returns the same rows for the same seeds."""
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+
+from pb_pursuit.eval.episodes import EpisodeWorker, EvalJob
+
+BATCH = 5  # episodes per task: small enough to balance the workers and move the progress bar
+BACKENDS = ("local", "ray")
+
+_worker: EpisodeWorker | None = None  # the pool process's own worker
+
+
+def batches(seeds: list[int], size: int = BATCH) -> list[list[int]]:
+    return [seeds[k:k + size] for k in range(0, len(seeds), size)]
+
+
+def run_here(job: EvalJob, seeds: list[int], progress=None) -> list[dict]:
+    worker = EpisodeWorker(job)
+    try:
+        rows = []
+        for seed in seeds:
+            rows.append(worker.run(seed))
+            if progress:
+                progress(1)
+        return rows
+    finally:
+        worker.close()
+
+
+def _start_pool_worker(job: EvalJob) -> None:
+    global _worker
+    _worker = EpisodeWorker(job)
+
+
+def _run_pool_batch(seeds: list[int]) -> list[dict]:
+    assert _worker is not None, "the pool's initializer builds the worker"
+    return _worker.run_many(seeds)
+
+
+def run_pool(job: EvalJob, seeds: list[int], workers: int, progress=None) -> list[dict]:
+    """``workers`` processes (forkserver where available), each building the game once."""
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    rows = []
+    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_pool_worker,
+                                                initargs=(job,)) as pool:
+        pending = {pool.submit(_run_pool_batch, batch): len(batch) for batch in batches(seeds)}
+        for done in concurrent.futures.as_completed(pending):
+            rows.extend(done.result())
+            if progress:
+                progress(pending[done])
+    return rows
+
+
+def run_ray(job: EvalJob, seeds: list[int], workers: int, address: str | None = None, progress=None) -> list[dict]:
+    """``workers`` Ray actors on the cluster at ``address`` (else $RAY_ADDRESS, else a local Ray started for
+    this call and stopped after it)."""
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("the Ray backend needs Ray: pip install 'pb_pursuit[ray]'") from None
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    started = not ray.is_initialized()
+    if started:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    try:
+        actor = ray.remote(num_cpus=1)(EpisodeWorker)
+        actors = [actor.remote(job) for _ in range(workers)]
+        queue, rows, running = batches(seeds), [], {}
+        for handle in actors:
+            if queue:
+                batch = queue.pop(0)
+                running[handle.run_many.remote(batch)] = (handle, len(batch))
+        while running:
+            [done], _ = ray.wait(list(running), num_returns=1)
+            handle, size = running.pop(done)
+            rows.extend(ray.get(done))
+            if progress:
+                progress(size)
+            if queue:
+                batch = queue.pop(0)
+                running[handle.run_many.remote(batch)] = (handle, len(batch))
+        return rows
+    finally:
+        if started:
+            ray.shutdown()

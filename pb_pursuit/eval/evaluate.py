@@ -1,0 +1,48 @@
+"""`evaluate`: episodes between a runner and a chaser policy, summed up with intervals."""
+from __future__ import annotations
+
+from pb_pursuit.common.checks import check_choice, check_count
+from pb_pursuit.eval import backends
+from pb_pursuit.eval.episodes import EpisodeWorker, EvalJob
+from pb_pursuit.eval.results import summarise
+from pb_pursuit.game import FlightGeometry
+
+
+def evaluate(runner: str, chasers: str, episodes: int, scenario: str = "paper-test", n_chasers: int = 2,
+             runner_speed: float | None = None, dynamics: str = "tello", seed: int = 0, workers: int = 1,
+             backend: str = "local", angle: float | None = None, ray_address: str | None = None, progress=None,
+             **game) -> dict:
+    """Fly ``episodes`` episodes of ``runner`` against ``chasers`` (specs for `pb_pursuit.eval.specs.policy_spec`)
+    in ``scenario`` (``angle`` [deg] picks the flight-geometry line), episode e seeded with ``seed + e``, on
+    ``workers`` processes (``backend="local"``) or Ray actors (``"ray"``, at ``ray_address`` or
+    $RAY_ADDRESS, else a local Ray). ``runner_speed`` [m/s] is the runner's vmax (the chasers keep the game's),
+    ``dynamics`` "tello" or "paper"; other keywords are game settings. ``progress(n)`` is called as episodes
+    finish. Returns `pb_pursuit.eval.results.summarise`'s dict plus the settings: nothing in it depends on how
+the episodes were spread, so the same call returns the same dict with any workers or backend.
+
+    Everything is checked before any episode runs: bad specs, contracts that do not fit the game and unknown
+    settings raise ValueError (FileNotFoundError for a missing file)."""
+    check_count("episodes", episodes, minimum=1)
+    check_count("workers", workers, minimum=1)
+    check_count("seed", seed)
+    check_choice("backend", backend, backends.BACKENDS)
+    if angle is not None:
+        if scenario != "flight-geometry":
+            raise ValueError(f"angle picks a line of the flight-geometry scenario, not of {scenario!r}")
+        scenario = FlightGeometry(angle=angle)
+    settings = dict(game, dynamics=dynamics)
+    if runner_speed is not None:
+        settings["runner_vmax"] = runner_speed
+    job = EvalJob(runner=runner, chasers=chasers, n_chasers=n_chasers, scenario=scenario,
+                  game=tuple(sorted(settings.items())))
+    EpisodeWorker(job).close()  # builds the game and both pilots here: every mistake is raised before any work
+    seeds = [seed + e for e in range(episodes)]
+    if backend == "ray":
+        rows = backends.run_ray(job, seeds, workers, ray_address, progress)
+    elif workers == 1:
+        rows = backends.run_here(job, seeds, progress)
+    else:
+        rows = backends.run_pool(job, seeds, min(workers, episodes), progress)
+    scenario_name = scenario if isinstance(scenario, str) else scenario.name
+    return {"runner": runner, "chasers": chasers, "n_chasers": n_chasers, "scenario": scenario_name, "angle": angle,
+            "dynamics": dynamics, "runner_speed": runner_speed, "seed": seed, "game": dict(game), **summarise(rows)}

@@ -1,0 +1,35 @@
+"""Episode results summed up: success rate with its Wilson score interval, counts per outcome, mean steps to
+reach, and the rows per episode."""
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+from pb_pursuit.common.vocabulary import OUTCOMES
+
+Z_95 = 1.959963984540054  # the standard normal's 97.5% quantile
+
+
+def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (95% by default): unlike the normal approximation it stays
+    inside [0, 1] and does not collapse to a point at 0 or all successes."""
+    if trials <= 0:
+        raise ValueError(f"trials must be >= 1, got {trials}")
+    rate = successes / trials
+    denominator = 1 + z * z / trials
+    centre = (rate + z * z / (2 * trials)) / denominator
+    half = z * math.sqrt(rate * (1 - rate) / trials + z * z / (4 * trials * trials)) / denominator
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def summarise(rows: list[dict]) -> dict:
+    """The summary of episode ``rows`` (each with ``seed``, ``outcome``, ``steps``, ``min_chaser_distance``):
+    ``success_rate`` (the runner reached) and its Wilson 95% ``success_interval``, ``counts`` per outcome,
+    ``mean_steps_to_reach`` (None when it never reached) and the rows as ``per_episode``, in seed order."""
+    rows = sorted(rows, key=lambda row: row["seed"])
+    counts = Counter(row["outcome"] for row in rows)
+    reached = [row["steps"] for row in rows if row["outcome"] == "reached"]
+    low, high = wilson_interval(len(reached), len(rows))
+    return {"episodes": len(rows), "success_rate": len(reached) / len(rows), "success_interval": [low, high],
+            "counts": {outcome: counts.get(outcome, 0) for outcome in OUTCOMES},
+            "mean_steps_to_reach": sum(reached) / len(reached) if reached else None, "per_episode": rows}

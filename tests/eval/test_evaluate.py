@@ -1,0 +1,89 @@
+"""`pb-pursuit eval` and `evaluate`: the interval, the same result wherever the episodes run, what the JSON
+holds, and refusals before any work."""
+import json
+
+import pytest
+
+from pb_pursuit.cli import main
+from pb_pursuit.eval import evaluate, wilson_interval
+from pb_pursuit.policies.released import find_released
+
+
+def _released_present():
+    try:
+        find_released("runner")
+    except FileNotFoundError:
+        return False
+    return True
+
+
+@pytest.mark.parametrize("successes, trials, low, high", [(0, 10, 0.0, 0.2775), (5, 10, 0.2366, 0.7634),
+                                                          (10, 10, 0.7225, 1.0), (335, 500, 0.6276, 0.7098)])
+def test_wilson_interval(successes, trials, low, high):
+    assert wilson_interval(successes, trials) == pytest.approx((low, high), abs=5e-5)
+
+
+def test_the_same_episodes_with_one_worker_two_workers_and_ray():
+    settings = dict(runner="apf", chasers="random", episodes=6, seed=40, max_steps=120)
+    here = evaluate(**settings)
+    assert here == evaluate(**settings, workers=2)
+    pytest.importorskip("ray")
+    assert here == evaluate(**settings, workers=2, backend="ray")
+    assert [row["seed"] for row in here["per_episode"]] == list(range(40, 46))
+
+
+def test_the_cli_writes_the_result_and_every_episode(tmp_path, capsys):
+    out = tmp_path / "eval.json"
+    assert main(["eval", "--runner", "apf", "--chasers", "pid", "--episodes", "5", "--max-steps", "200",
+                 "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    rows = result["per_episode"]
+    assert [r["seed"] for r in rows] == [0, 1, 2, 3, 4] and set(rows[0]) == {"seed", "outcome", "steps",
+                                                                          "min_chaser_distance"}
+    reached = [r for r in rows if r["outcome"] == "reached"]
+    assert result["success_rate"] == len(reached) / 5 and sum(result["counts"].values()) == 5
+    assert result["success_interval"] == pytest.approx(list(wilson_interval(len(reached), 5)))
+    if reached:
+        assert result["mean_steps_to_reach"] == pytest.approx(sum(r["steps"] for r in reached) / len(reached))
+    assert all(r["min_chaser_distance"] > 0 for r in rows)
+    assert "paper-test, tello dynamics, seeds 0-4" in capsys.readouterr().out.replace("\n", " ")
+
+
+def test_the_flight_geometry_and_both_dynamics_run(tmp_path):
+    flights = evaluate("apf", "pid", episodes=2, scenario="flight-geometry", angle=30.0, max_steps=300)
+    assert flights["scenario"] == "flight-geometry" and flights["angle"] == 30.0
+    paper = evaluate("straight", "random", episodes=2, n_chasers=0, dynamics="paper", max_steps=300)
+    assert paper["counts"]["reached"] == 2 and paper["per_episode"][0]["min_chaser_distance"] is None
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--runner", "teleport", "--chasers", "pid"], "unknown policy 'teleport'"),
+    (["--runner", "apf", "--chasers", "nope.onnx"], "nope.onnx does not exist"),
+    (["--runner", "pid", "--chasers", "pid"], "plays ('chaser',), not 'runner'"),
+    (["--runner", "apf", "--chasers", "pid", "--angle", "30"], "angle picks a line of the flight-geometry"),
+    (["--runner", "apf", "--chasers", "pid", "--episodes", "0"], "episodes must be an integer >= 1"),
+    (["--runner", "apf", "--chasers", "pid", "--n-chasers", "3", "--scenario", "flight-geometry"],
+     "n_chasers must be 2, got 3"),
+])
+def test_bad_requests_exit_2_with_one_line_and_write_nothing(tmp_path, capsys, argv, message):
+    out = tmp_path / "eval.json"
+    assert main(["eval", *argv, "--json", str(out)]) == 2
+    assert message in capsys.readouterr().out.replace("\n", "")
+    assert not out.exists()
+
+
+def test_an_output_under_a_file_is_refused_before_the_work(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["eval", "--runner", "apf", "--chasers", "pid", "--json", str(blocker / "eval.json")]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().out.replace("\n", "")
+
+
+@pytest.mark.skipif(not _released_present(), reason="needs the authors' released ONNX files")
+def test_the_released_models_by_name_and_as_mlagents_paths(tmp_path):
+    by_name = evaluate("released", "released", episodes=2, max_steps=200)
+    by_path = evaluate(f"mlagents:{find_released('runner')}", f"mlagents:{find_released('chaser')}", episodes=2,
+                       max_steps=200)
+    assert by_name["per_episode"] == by_path["per_episode"]
+    with pytest.raises(ValueError, match="released runner observes exactly two chasers|n_chasers must be 2"):
+        evaluate("released", "pid", episodes=1, n_chasers=3)
