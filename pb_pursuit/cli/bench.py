@@ -1,14 +1,16 @@
-"""`pb-pursuit bench`: Simulator and game-env throughput against the PyBullet floor, all measured in this run.
+"""`pb-pursuit bench`: Simulator and game-env throughput, each as a ratio to a reference measured in this run.
 
-The floor is ../shared/bench/pybullet_floor.py (what any per-motor drone simulator must do through PyBullet's
-Python API, and nothing else), run as a subprocess with the same drone count and rates. Measurements
-alternate between the floor and the Simulator, and the game env is timed against the Simulator in alternating
-chunks in one process (same drones, physics, placement and manoeuvre); the best of each is kept, so a burst of
-load on a shared machine does not decide the ratios.
+The Simulator against the floor: ../shared/bench/pybullet_floor.py (what any per-motor drone simulator must do
+through PyBullet's Python API, and nothing else), run as a subprocess with the same drone count and rates,
+alternating with the Simulator flying the same placement and manoeuvre. The game env against the Simulator:
+whole episodes (APF against PID on seeded random spawns), recorded once, then replayed from the same starts
+with the same commands through the env and through the bare Simulator, resets included, interleaved episode by
+episode. The best of the repeats is kept, so a burst of load on a shared machine does not decide the ratios.
 """
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import subprocess
 import sys
@@ -20,6 +22,7 @@ import numpy as np
 from pb_pursuit.cli.output import add_json_option, console, fail, progress, write_result
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.common.assets import find_shared
+from pb_pursuit.common.checks import check_count
 from pb_pursuit.common.vocabulary import PHYSICS
 
 FLOOR_ENV = "PB_PURSUIT_FLOOR"
@@ -57,67 +60,128 @@ def bench_vx(k: int, ctrl_hz: int) -> float:
     return 0.3 * np.sin(k / ctrl_hz)
 
 
-def simulator_and_env_steps_per_s(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, steps: int,
-                                  chunk: int = CHUNK) -> tuple[float, float]:
-    """Control steps per second of the bare Simulator and of the PettingZoo game, best chunk of each.
-
-    Both fly the bench manoeuvre from the bench placement side by side in this process, timed in alternating
-    chunks of ``chunk`` steps, so that both see the same load. The game has ``drones - 1`` chasers and the
-    Simulator's target position, and each of its steps returns observations, rewards, outcome checks and infos
-    as a user gets them."""
+def simulator_steps_per_s(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, steps: int,
+                          chunk: int = CHUNK) -> float:
+    """Control steps per second of the bare Simulator flying the bench manoeuvre from the bench placement, the
+    best chunk of ``chunk`` steps (the floor script flies the same)."""
     from pb_pursuit.core.simulator import Simulator  # here, so that the command line starts without PyBullet
+
+    with Simulator(drones, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz, seed=0) as sim:
+        sim.reset(bench_positions(drones))
+        cmd = np.zeros((drones, 4))
+        sim.step(cmd)  # compile / load the kernels outside the timing
+        best = 0.0
+        for first in range(1, steps + 1, chunk):
+            ks = range(first, min(first + chunk, steps + 1))
+            start = time.perf_counter()
+            for k in ks:
+                cmd[:, 0] = bench_vx(k, ctrl_hz)
+                sim.step(cmd)
+            best = max(best, len(ks) / (time.perf_counter() - start))
+        return best
+
+
+@dataclasses.dataclass(frozen=True)
+class RecordedEpisode:
+    """One episode as flown: its start (positions (n, 3), yaws (n,), target (3,)), the live agents' actions
+    each step, and the velocity commands (n, 4) they became."""
+
+    positions: np.ndarray
+    yaws: np.ndarray
+    target: np.ndarray
+    actions: list
+    commands: np.ndarray
+
+
+def record_episodes(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, episodes: int) -> list:
+    """APF against PID on the seeded random spawns 0, 1, ...: what each episode's replays need."""
+    from pb_pursuit.envs.pilots import Pilot, resolve_policy
+    from pb_pursuit.envs.pursuit_evasion import parallel_env
+
+    env = parallel_env(n_chasers=drones - 1, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz)
+    with contextlib.closing(env):
+        cfg = env.config
+        runner = Pilot(resolve_policy("apf", cfg, "runner"), env, "runner")
+        chasers = Pilot(resolve_policy("pid", cfg, "chaser"), env, "chaser")
+        scale = np.column_stack([np.repeat(cfg.speed_limits[:, None], 3, axis=1), np.full(cfg.n_drones, cfg.omega_max)])
+        recorded = []
+        for seed in range(episodes):
+            env.reset(seed=seed)
+            start = (env.sim.positions, env.sim.yaws, env.target.copy())
+            actions, commands = [], []
+            while env.agents:
+                step = runner.actions(["runner"])
+                step.update(chasers.actions([a for a in env.agents if a != "runner"]))
+                actions.append(step)
+                live = np.array([agent in step for agent in env.possible_agents])
+                flown = np.zeros((cfg.n_drones, 4))
+                flown[live, :cfg.action_dim] = np.clip([step[a] for a in env.possible_agents if a in step], -1, 1)
+                commands.append(flown * scale)
+                env.step(step)
+            recorded.append(RecordedEpisode(*start, actions, np.array(commands)))
+        return recorded
+
+
+def episode_replay_rates(recorded: list, physics: str, pyb_hz: int, ctrl_hz: int, repeats: int) -> dict:
+    """The recorded episodes replayed, resets included, through the PettingZoo game and through the bare
+    Simulator, interleaved episode by episode so both see the same load; the best of ``repeats`` passes.
+    Control steps per second of each, their ratio and the game's mean reset time [ms]."""
+    from pb_pursuit.core.simulator import Simulator
     from pb_pursuit.envs.pursuit_evasion import parallel_env
     from pb_pursuit.game import Spawn
 
-    positions = bench_positions(drones)
-    env = parallel_env(n_chasers=drones - 1, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz, max_steps=steps + 2,
-                       scenario=lambda rng, config: Spawn(np.asarray(config.arena.target_position), positions[0],
-                                                          positions[1:], np.zeros(drones)))
-    with Simulator(drones, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz, seed=0) as sim, contextlib.closing(env):
-        sim.reset(positions)
-        env.reset(seed=0)
-        cmd = np.zeros((drones, 4))
-        commands = np.zeros((drones, 4), dtype=np.float32)  # vmax = 1 m/s: the normalised actions are m/s
-        actions = dict(zip(env.agents, commands))
-
-        def fly_simulator(k):
-            cmd[:, 0] = bench_vx(k, ctrl_hz)
-            sim.step(cmd)
-
-        def fly_env(k):
-            commands[:, 0] = bench_vx(k, ctrl_hz)
-            env.step(actions)
-
-        best = [0.0, 0.0]
-        fly_simulator(0)  # compile / load the kernels outside the timing
-        fly_env(0)
-        for first in range(1, steps + 1, chunk):
-            ks = range(first, min(first + chunk, steps + 1))
-            for i, fly in enumerate((fly_simulator, fly_env)):
+    drones = len(recorded[0].positions)
+    starts = {}
+    env = parallel_env(n_chasers=drones - 1, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz,
+                       scenario=lambda rng, config: starts["next"])
+    steps = sum(len(episode.actions) for episode in recorded)
+    best = {"env": np.inf, "simulator": np.inf, "reset": np.inf}
+    with Simulator(drones, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz) as sim, contextlib.closing(env):
+        for _ in range(repeats + 1):  # the first pass warms up, the others count
+            spent = {"env": 0.0, "simulator": 0.0, "reset": 0.0}
+            for episode in recorded:
+                starts["next"] = Spawn(episode.target, episode.positions[0], episode.positions[1:], episode.yaws)
                 start = time.perf_counter()
-                for k in ks:
-                    fly(k)
-                best[i] = max(best[i], len(ks) / (time.perf_counter() - start))
-        return best[0], best[1]
+                env.reset(seed=0)
+                spent["reset"] += time.perf_counter() - start
+                for actions in episode.actions:
+                    env.step(actions)
+                spent["env"] += time.perf_counter() - start
+                start = time.perf_counter()
+                sim.reset(episode.positions, yaws=episode.yaws, target=episode.target)
+                for command in episode.commands:
+                    sim.step(command)
+                spent["simulator"] += time.perf_counter() - start
+            if _ > 0:
+                best = {key: min(best[key], spent[key]) for key in best}
+    return {"episodes": len(recorded), "episode_steps": steps, "env_episode_steps_per_s": round(steps / best["env"]),
+            "simulator_episode_steps_per_s": round(steps / best["simulator"]),
+            "env_vs_simulator_episodes": round(best["simulator"] / best["env"], 3),
+            "reset_ms": round(1e3 * best["reset"] / len(recorded), 3)}
 
 
-def run_bench(drones=3, physics="full", pyb_hz=240, ctrl_hz=48, steps=3000, repeats=3, floor_script=None,
-              progress=None) -> dict:
-    """Alternate floor and Simulator / game measurements ``repeats`` times; keep the best of each."""
+def run_bench(drones=3, physics="full", pyb_hz=240, ctrl_hz=48, steps=3000, repeats=3, episodes=20,
+              floor_script=None, progress=None) -> dict:
+    """Alternate floor and Simulator measurements ``repeats`` times (the best of each counts), then replay
+    ``episodes`` whole episodes through the game and the Simulator."""
+    check_count("drones", drones, minimum=2)
+    check_count("steps", steps, minimum=1)
+    check_count("repeats", repeats, minimum=1)
+    check_count("episodes", episodes, minimum=1)
     script = find_floor_script(floor_script)
-    floor, sim, env = [], [], []
+    floor, sim = [], []
     for _ in range(repeats):
         floor.append(floor_ctrl_steps_per_s(script, drones, pyb_hz, ctrl_hz, steps * (pyb_hz // ctrl_hz)))
-        sim_rate, env_rate = simulator_and_env_steps_per_s(drones, physics, pyb_hz, ctrl_hz, steps)
-        sim.append(sim_rate)
-        env.append(env_rate)
+        sim.append(simulator_steps_per_s(drones, physics, pyb_hz, ctrl_hz, steps))
         if progress:
             progress()
+    replay = episode_replay_rates(record_episodes(drones, physics, pyb_hz, ctrl_hz, episodes), physics, pyb_hz,
+                                  ctrl_hz, repeats)
+    if progress:
+        progress()
     return {"drones": drones, "physics": physics, "pyb_hz": pyb_hz, "ctrl_hz": ctrl_hz,
             "floor_ctrl_steps_per_s": round(max(floor)), "simulator_ctrl_steps_per_s": round(max(sim)),
-            "simulator_vs_floor": round(max(sim) / max(floor), 3), "env_steps_per_s": round(max(env)),
-            "env_vs_simulator": round(max(env) / max(sim), 3), "env_vs_floor": round(max(env) / max(floor), 3),
-            "floor_script": str(script)}
+            "simulator_vs_floor": round(max(sim) / max(floor), 3), **replay, "floor_script": str(script)}
 
 
 def register(sub) -> None:
@@ -126,27 +190,31 @@ def register(sub) -> None:
     parser.add_argument("--physics", default="full", choices=PHYSICS)
     parser.add_argument("--steps", type=int, default=3000, help="control steps per measurement")
     parser.add_argument("--repeats", type=int, default=3, help="alternating measurements; the best counts")
+    parser.add_argument("--episodes", type=int, default=20, help="whole episodes replayed through the game")
     parser.add_argument("--floor", metavar="PATH", help="pybullet_floor.py (default: ../shared/bench/)")
     add_json_option(parser, "the figures")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
-    with progress("floor vs simulator", args.repeats) as advance:
+    with progress("floor vs simulator, then whole episodes", args.repeats + 1) as advance:
         try:
             result = run_bench(drones=args.drones, physics=args.physics, steps=args.steps, repeats=args.repeats,
-                               floor_script=args.floor, progress=advance)
-        except FileNotFoundError as exc:
+                               episodes=args.episodes, floor_script=args.floor, progress=advance)
+        except (FileNotFoundError, ValueError) as exc:
             return fail(exc)
     console.print(results_table(f"{result['drones']} drones, physics={result['physics']}, "
                                 f"{result['pyb_hz']}/{result['ctrl_hz']} Hz (best of {args.repeats})", [
-        {"what": "PyBullet floor", "control steps/s": result["floor_ctrl_steps_per_s"], "vs floor": 1.0,
-         "vs Simulator": "", "target": ""},
-        {"what": "Simulator", "control steps/s": result["simulator_ctrl_steps_per_s"],
-         "vs floor": result["simulator_vs_floor"], "vs Simulator": 1.0, "target": ">= 0.5 of the floor"},
-        {"what": f"game env (1 runner, {result['drones'] - 1} chasers)", "control steps/s": result["env_steps_per_s"],
-         "vs floor": result["env_vs_floor"],
-         "vs Simulator": result["env_vs_simulator"], "target": ">= 0.8 of the Simulator"},
+        {"what": "PyBullet floor (fixed placement)", "control steps/s": result["floor_ctrl_steps_per_s"],
+         "ratio": 1.0, "target": ""},
+        {"what": "Simulator (fixed placement), vs the floor", "control steps/s": result["simulator_ctrl_steps_per_s"],
+         "ratio": result["simulator_vs_floor"], "target": ">= 0.5"},
+        {"what": f"Simulator, {result['episodes']} whole episodes replayed",
+         "control steps/s": result["simulator_episode_steps_per_s"], "ratio": 1.0, "target": ""},
+        {"what": f"game env (1 runner, {result['drones'] - 1} chasers), the same episodes, vs the Simulator",
+         "control steps/s": result["env_episode_steps_per_s"], "ratio": result["env_vs_simulator_episodes"],
+         "target": ">= 0.9"},
     ]))
+    console.print(f"game env reset: {result['reset_ms']:.3f} ms (target < 1 ms)")
     write_result(args, result)
     return 0

@@ -335,6 +335,13 @@ class Simulator:
         return self._state[:, kernel.VEL:kernel.VEL + 3].copy()
 
     @property
+    def yaws(self) -> np.ndarray:
+        """(n,) headings after the last step [rad], as ``state.rpy[:, 2]`` but without building the state."""
+        yaws = np.empty(self.n_drones)
+        kernel.yaw_readout(self._state, yaws)
+        return yaws
+
+    @property
     def contacts(self) -> list:
         """What touched during the last step: (i, j) drone pairs with i < j and (i, label) with label in
         "wall", "floor", "ceiling", "target"; sorted, each pair once."""

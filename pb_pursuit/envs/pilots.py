@@ -70,8 +70,8 @@ class Pilot:
         """{agent: action} for ``agents`` from the env's current state."""
         if not agents:
             return {}
-        env, state = self.env, self.env.state
-        frame = self._layout.frames(env.target, state.pos, state.vel, state.rpy[:, 2])
+        sim = self.env.sim
+        frame = self._layout.frames(self.env.target, sim.positions, sim.velocities, sim.yaws)
         rows = [self._rows[a] for a in agents]
         if self._history.frames.shape[1] == 1:
             obs = frame[rows, :self._width]

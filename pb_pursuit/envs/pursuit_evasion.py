@@ -353,10 +353,8 @@ class PursuitEvasionEnv(ParallelEnv):
         state when observations are delayed or noisy."""
         if self.perturbations.corrupts_observations:
             pos, vel, yaws = self.perturbations.observe(self.state)
-        elif self._layout.rotates:
-            vel, yaws = self.state.vel, self.state.rpy[:, 2]
         else:
-            vel, yaws = self.sim.velocities, None
+            vel, yaws = self.sim.velocities, self.sim.yaws if self._layout.rotates else None
         return self._layout.frames(self.target, pos, vel, yaws, out=out)
 
     def _observations(self, agents):

@@ -61,6 +61,9 @@ class Referee:
         self._apart = np.ones(n, dtype=bool)  # chasers not within d_eps of a teammate after the last step
         self.target = np.zeros(3)
         self.start_distance = 1.0
+        self._too_close = config.n_chasers > 1
+        self._per_step = config.too_close == "per_step"
+        self._by_distance = config.judge == "distance"
 
     def start(self, runner, target) -> None:
         """A new episode: everyone in, the runner at ``runner`` (3,) and the target at ``target`` (3,) [m]."""
@@ -75,6 +78,10 @@ class Referee:
         `Simulator.contacts`) and the new positions (n, 3); chasers that crashed leave the game."""
         cfg, active = self.config, self.active
         rewards = self._rewards.copy()
+        if not contacts and not self._by_distance and step < cfg.max_steps:  # the common step: nothing happened
+            if self._too_close:
+                _charge_too_close(pos, active, self._apart, cfg.d_eps, cfg.c2, self._per_step, rewards)
+            return StepResult(rewards, None, ())
         runner_hits, crashed = set(), ()
         if contacts:
             hit = set()
@@ -95,9 +102,9 @@ class Referee:
             rewards[out] -= cfg.c2 + self._chaser_crash_cost(remaining)
             active[out] = False
             self._rewards[out] = 0.0
-        if cfg.n_chasers > 1:
-            _charge_too_close(pos, active, self._apart, cfg.d_eps, cfg.c2, cfg.too_close == "per_step", rewards)
-        if cfg.judge == "distance":
+        if self._too_close:
+            _charge_too_close(pos, active, self._apart, cfg.d_eps, cfg.c2, self._per_step, rewards)
+        if self._by_distance:
             captured = captured or self._within_capture_distance(pos)
             if self._within_arrival_distance(pos):
                 runner_hits.add("target")
