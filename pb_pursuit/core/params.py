@@ -177,14 +177,15 @@ class TelloParams:
 
 # Parameter changes of each dynamics preset (`pb_pursuit.common.vocabulary.DYNAMICS`) on top of the drone's own.
 # "paper": the paper's Unity drones "precisely following" the velocity commands (its "high-bandwidth
-# controller") with the 100 g of its Table I: fast reference model (20 ms), stiff tracking, attitude and rate
-# loops and motors, and a tilt limit of 34 degrees (the Tello's 20 raised as far as a 30 cm collider starting
-# 0.2 m above the floor, the paper test's runner, clears it while accelerating).
+# controller") with the 100 g of its Table I: a reference model of 50 ms, attitude and rate loops twice the
+# Tello's and faster motors, within what stays stable under the released models' noisy, step-to-step commands
+# on 100 g with Tello motors (stiffer loops saturate the motors and tip the drone over); a tilt limit of 29
+# degrees (the Tello's 20 raised).
 DYNAMICS = {
     "tello": {},
-    "paper": {"mass": 0.1, "vel_tau_xy": 0.02, "vel_tau_z": 0.02, "vel_tau_yaw": 0.02, "vel_track_gain": 8.0,
-              "vel_ki": 4.0, "att_gain": 40.0, "rate_gain_rp": 120.0, "rate_gain_yaw": 40.0, "max_tilt": 0.6,
-              "motor_tau": 0.005},
+    "paper": {"mass": 0.1, "vel_tau_xy": 0.05, "vel_tau_z": 0.05, "vel_tau_yaw": 0.05, "vel_track_gain": 6.0,
+              "vel_ki": 2.0, "att_gain": 20.0, "rate_gain_rp": 60.0, "rate_gain_yaw": 20.0, "max_tilt": 0.5,
+              "motor_tau": 0.01},
 }
 
 

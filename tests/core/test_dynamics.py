@@ -27,7 +27,7 @@ def test_the_paper_dynamics_track_far_faster_at_100g_without_aerodynamics(make_g
     assert paper.sim.params[0].hover_rpm > tello.sim.params[0].hover_rpm
     for axis in (0, 2):
         fast, slow = rise_time(paper, axis), rise_time(tello, axis)
-        assert fast <= 0.17 and slow >= 0.29 and fast < 0.6 * slow
+        assert fast <= 0.2 and slow >= 0.29 and fast < 0.65 * slow
 
 
 def test_a_preset_keeps_what_it_does_not_set_and_physics_can_still_be_chosen(make_game):
