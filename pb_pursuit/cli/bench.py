@@ -84,13 +84,15 @@ def simulator_steps_per_s(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, 
 @dataclasses.dataclass(frozen=True)
 class RecordedEpisode:
     """One episode as flown: its start (positions (n, 3), yaws (n,), target (3,)), the live agents' actions
-    each step, and the velocity commands (n, 4) they became."""
+    each step, the velocity commands (n, 4) they became, and the drones whose motors the game cut after each
+    step (chasers that crashed out), so that the Simulator replays the same flight."""
 
     positions: np.ndarray
     yaws: np.ndarray
     target: np.ndarray
     actions: list
     commands: np.ndarray
+    cut: np.ndarray
 
 
 def record_episodes(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, episodes: int) -> list:
@@ -108,7 +110,7 @@ def record_episodes(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, episod
         for seed in range(episodes):
             env.reset(seed=seed)
             start = (env.sim.positions, env.sim.yaws, env.target.copy())
-            actions, commands = [], []
+            actions, commands, cut = [], [], []
             while env.agents:
                 step = runner.actions(["runner"])
                 step.update(chasers.actions([a for a in env.agents if a != "runner"]))
@@ -117,8 +119,10 @@ def record_episodes(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, episod
                 flown = np.zeros((cfg.n_drones, 4))
                 flown[live, :cfg.action_dim] = np.clip([step[a] for a in env.possible_agents if a in step], -1, 1)
                 commands.append(flown * scale)
-                env.step(step)
-            recorded.append(RecordedEpisode(*start, actions, np.array(commands)))
+                _, _, terminations, _, _ = env.step(step)
+                crashed = [k for k, agent in enumerate(env.possible_agents) if terminations.get(agent) and env.agents]
+                cut.append(np.isin(np.arange(cfg.n_drones), crashed))
+            recorded.append(RecordedEpisode(*start, actions, np.array(commands), np.array(cut)))
         return recorded
 
 
@@ -149,8 +153,10 @@ def episode_replay_rates(recorded: list, physics: str, pyb_hz: int, ctrl_hz: int
                 spent["env"] += time.perf_counter() - start
                 start = time.perf_counter()
                 sim.reset(episode.positions, yaws=episode.yaws, target=episode.target)
-                for command in episode.commands:
+                for command, cut in zip(episode.commands, episode.cut):
                     sim.step(command)
+                    if cut.any():
+                        sim.cut_motors(cut)
                 spent["simulator"] += time.perf_counter() - start
             if _ > 0:
                 best = {key: min(best[key], spent[key]) for key in best}

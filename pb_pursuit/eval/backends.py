@@ -46,6 +46,8 @@ def run_pool(job: EvalJob, seeds: list[int], workers: int, progress=None) -> lis
     """``workers`` processes (forkserver where available), each building the game once."""
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if context.get_start_method() == "forkserver":  # the server imports the game once; workers fork from it warm
+        context.set_forkserver_preload([EpisodeWorker.__module__])
     rows = []
     with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_pool_worker,
                                                 initargs=(job,)) as pool:
