@@ -86,6 +86,8 @@ class Simulator:
         self._flags = kernel.PHYSICS_FLAGS[physics]
         n = self.n_drones
         self._state = np.zeros((n, kernel.STATE_WIDTH))
+        self._rows = self._state.view()
+        self._rows.flags.writeable = False
         self._cmd = np.zeros((n, 4))
         self._rpm_cmd = np.zeros((n, 4))
         self._rpm = np.zeros((n, 4))
@@ -335,6 +337,13 @@ class Simulator:
         return self._state[:, kernel.VEL:kernel.VEL + 3].copy()
 
     @property
+    def rows(self) -> np.ndarray:
+        """The drones' state rows (n, 13) after the last step, a read-only view that later steps overwrite:
+        columns `kernel.POS` (3), `kernel.QUAT` (4, xyzw), `kernel.VEL` (3), `kernel.ANG` (3, world). For hot
+        paths that would otherwise copy positions, velocities and headings apart."""
+        return self._rows
+
+    @property
     def yaws(self) -> np.ndarray:
         """(n,) headings after the last step [rad], as ``state.rpy[:, 2]`` but without building the state."""
         yaws = np.empty(self.n_drones)
@@ -345,6 +354,8 @@ class Simulator:
     def contacts(self) -> list:
         """What touched during the last step: (i, j) drone pairs with i < j and (i, label) with label in
         "wall", "floor", "ceiling", "target"; sorted, each pair once."""
+        if not self._contacts:
+            return []
         return sorted(self._contacts, key=lambda pair: (pair[0], str(pair[1])))
 
     @property

@@ -54,6 +54,7 @@ class Pilot:
         self.rng = getattr(policy, "rng", None)
         self._layout = game.ObservationLayout(config)
         self._width = config.frame_width(role)
+        self._frame = np.empty((config.n_drones, self._layout.width))  # the newest frames, rewritten each call
         self._history = game.FrameHistory(config.n_drones, config.history, self._layout.width, dtype=float)
         self._rows = {agent: k for k, agent in enumerate(env.possible_agents)}
 
@@ -70,8 +71,7 @@ class Pilot:
         """{agent: action} for ``agents`` from the env's current state."""
         if not agents:
             return {}
-        sim = self.env.sim
-        frame = self._layout.frames(self.env.target, sim.positions, sim.velocities, sim.yaws)
+        frame = self._layout.frames_from_rows(self.env.target, self.env.sim.rows, self._frame)
         rows = [self._rows[a] for a in agents]
         if self._history.frames.shape[1] == 1:
             obs = frame[rows, :self._width]

@@ -235,7 +235,8 @@ class PursuitEvasionEnv(ParallelEnv):
         self._steps = 0
         self._wall_start = None
         self._state = None
-        self.perturbations.started(self.sim, self.state)
+        if self.perturbations.gusty or self.perturbations.keeps_history:
+            self.perturbations.started(self.sim, self.state)
         pos = self.sim.positions
         self._history.start(self._frames(pos))
         return self._observations(self.agents), self._infos(pos, self.agents)
@@ -353,9 +354,10 @@ class PursuitEvasionEnv(ParallelEnv):
         state when observations are delayed or noisy."""
         if self.perturbations.corrupts_observations:
             pos, vel, yaws = self.perturbations.observe(self.state)
-        else:
-            vel, yaws = self.sim.velocities, self.sim.yaws if self._layout.rotates else None
-        return self._layout.frames(self.target, pos, vel, yaws, out=out)
+            return self._layout.frames(self.target, pos, vel, yaws, out=out)
+        if out is None:
+            out = np.empty((self.config.n_drones, self._layout.width))
+        return self._layout.frames_from_rows(self.target, self.sim.rows, out)
 
     def _observations(self, agents):
         flat = self._history.frames.reshape(-1)[self._gather]  # a fresh array: later steps do not change it

@@ -7,6 +7,7 @@ import math
 import numba
 import numpy as np
 
+from pb_pursuit.core.kernel import POS, QUAT, VEL
 from pb_pursuit.game.config import GameConfig
 
 
@@ -50,6 +51,12 @@ class ObservationLayout:
         _write_frames(self._head, self._tail, pos, vel, target, yaws, self.rotates, out)
         return out
 
+    def frames_from_rows(self, target, rows, out) -> np.ndarray:
+        """The same frames from the Simulator's state rows (n, 13) (`Simulator.rows`: position, quaternion,
+        velocity, angular velocity), headings read from the quaternions in the same call: the env's hot path."""
+        _write_frames_from_rows(self._head, self._tail, rows, target, self.rotates, out)
+        return out
+
 
 @numba.njit(cache=True)
 def _write_frames(head, tail, pos, vel, target, yaws, rotate, out):
@@ -66,6 +73,20 @@ def _write_frames(head, tail, pos, vel, target, yaws, rotate, out):
             out[i, 3 * k] = c * x + s * y
             out[i, 3 * k + 1] = c * y - s * x
             out[i, 3 * k + 2] = points[head[i, k], 2] - points[tail[i, k], 2]
+
+
+@numba.njit(cache=True)
+def _write_frames_from_rows(head, tail, rows, target, rotate, out):
+    n = rows.shape[0]
+    pos, vel, yaws = np.empty((n, 3)), np.empty((n, 3)), np.zeros(n)
+    for i in range(n):
+        for a in range(3):
+            pos[i, a] = rows[i, POS + a]
+            vel[i, a] = rows[i, VEL + a]
+        if rotate:
+            x, y, z, w = rows[i, QUAT], rows[i, QUAT + 1], rows[i, QUAT + 2], rows[i, QUAT + 3]
+            yaws[i] = math.atan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
+    _write_frames(head, tail, pos, vel, target, yaws, rotate, out)
 
 
 class FrameHistory:
