@@ -55,6 +55,6 @@ def check_array(name: str, value, shape: tuple) -> np.ndarray:
         raise ValueError(f"{name} must be a numeric array of shape {shape}, got {value!r}") from None
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not math.isfinite(arr.sum()) and not np.all(np.isfinite(arr)):  # a finite sum is the common, cheap case
         raise ValueError(f"{name} must be finite (no NaN or inf), got {arr.tolist()}")
     return arr

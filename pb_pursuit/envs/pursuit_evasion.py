@@ -95,6 +95,7 @@ import time
 from collections.abc import Mapping
 
 import gymnasium
+import numba
 import numpy as np
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
@@ -332,13 +333,12 @@ class PursuitEvasionEnv(ParallelEnv):
         if stacked is None or stacked.shape != (len(live), self.config.action_dim):
             for a in live:  # some action is malformed: name it
                 self._checked_action(a, actions[a])
-        np.minimum(np.maximum(stacked, -1.0, out=stacked), 1.0, out=stacked)  # np.clip, minus its overhead
         if len(live) == self.config.n_drones:
-            np.multiply(stacked, self._scale, out=self._cmd_actions)
+            _clip_and_scale(stacked, self._scale, self._cmd_actions)
         else:
             rows = [self._row[a] for a in live]
             self._cmd.fill(0.0)
-            self._cmd_actions[rows] = stacked * self._scale[rows]
+            self._cmd_actions[rows] = np.clip(stacked, -1.0, 1.0) * self._scale[rows]
 
     def _checked_action(self, agent, action) -> None:
         try:
@@ -372,6 +372,16 @@ class PursuitEvasionEnv(ParallelEnv):
         if "runner" in infos:
             infos["runner"]["target"] = self.target.copy()
         return infos
+
+
+@numba.njit(cache=True)
+def _clip_and_scale(actions, scale, out):
+    """out = clip(actions, -1, 1) * scale, elementwise, in one compiled call (NaN stays NaN, for the Simulator to
+    refuse)."""
+    for i in range(actions.shape[0]):
+        for j in range(actions.shape[1]):
+            a = actions[i, j]
+            out[i, j] = (-1.0 if a < -1.0 else (1.0 if a > 1.0 else a)) * scale[i, j]
 
 
 def _observation_spaces(cfg, widths) -> list:
