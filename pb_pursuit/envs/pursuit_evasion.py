@@ -179,6 +179,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self._scale = np.column_stack([np.repeat(cfg.speed_limits[:, None], 3, axis=1),
                                        np.full(cfg.n_drones, cfg.omega_max)])[:, :cfg.action_dim]
         self._cmd = np.zeros((cfg.n_drones, 4))
+        self._live_rows = np.arange(cfg.n_drones)  # the drones of `agents`, for the commands
         self._cmd_actions = self._cmd[:, :cfg.action_dim]  # the yaw-rate column stays 0 with action_dim=3
         self._referee = game.Referee(cfg)
         self._np_random = np.random.default_rng()
@@ -233,6 +234,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self.target = np.asarray(spawn.target, dtype=float)
         self._referee.start(positions[0], self.target)
         self.agents = list(self.possible_agents)
+        self._live_rows = np.arange(self.config.n_drones)  # the drones of `agents`, for the commands
         self._steps = 0
         self._wall_start = None
         self._state = None
@@ -263,6 +265,7 @@ class PursuitEvasionEnv(ParallelEnv):
             self.agents = []
         elif crashed:
             self.agents = [a for a in live if not terminations[a]]
+            self._live_rows = np.array([self._row[a] for a in self.agents])
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
@@ -336,9 +339,7 @@ class PursuitEvasionEnv(ParallelEnv):
         if len(live) == self.config.n_drones:
             _clip_and_scale(stacked, self._scale, self._cmd_actions)
         else:
-            rows = [self._row[a] for a in live]
-            self._cmd.fill(0.0)
-            self._cmd_actions[rows] = np.clip(stacked, -1.0, 1.0) * self._scale[rows]
+            _clip_and_scale_rows(stacked, self._scale, self._live_rows, self._cmd_actions)
 
     def _checked_action(self, agent, action) -> None:
         try:
@@ -381,6 +382,17 @@ def _clip_and_scale(actions, scale, out):
     for i in range(actions.shape[0]):
         for j in range(actions.shape[1]):
             a = actions[i, j]
+            out[i, j] = (-1.0 if a < -1.0 else (1.0 if a > 1.0 else a)) * scale[i, j]
+
+
+@numba.njit(cache=True)
+def _clip_and_scale_rows(actions, scale, rows, out):
+    """`_clip_and_scale` for some drones only: row k of ``actions`` is drone ``rows[k]``; the others get 0."""
+    out[:] = 0.0
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        for j in range(actions.shape[1]):
+            a = actions[k, j]
             out[i, j] = (-1.0 if a < -1.0 else (1.0 if a > 1.0 else a)) * scale[i, j]
 
 
