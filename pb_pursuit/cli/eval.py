@@ -43,7 +43,7 @@ def run(args) -> int:
                               n_chasers=args.n_chasers, runner_speed=args.runner_speed, dynamics=args.dynamics,
                               seed=args.seed, workers=args.workers, backend=args.backend, angle=args.angle,
                               ray_address=args.ray_address, max_steps=args.max_steps,
-                              progress=lambda n: [advance() for _ in range(n)])
+                              progress=advance)
             seconds = time.perf_counter() - start
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         return fail(exc)

@@ -22,11 +22,12 @@ def fail(exc: Exception) -> int:
 
 
 @contextlib.contextmanager
-def progress(description: str, total: int) -> Iterator[Callable[[], None]]:
-    """A transient progress bar of ``total`` steps; yields the function that advances it by one."""
+def progress(description: str, total: int) -> Iterator[Callable[..., None]]:
+    """A transient progress bar of ``total`` steps; yields the function that advances it (by one, or by the
+    count it is given)."""
     with Progress(console=console, transient=True) as bar:
         task = bar.add_task(description, total=total)
-        yield lambda: bar.advance(task)
+        yield lambda steps=1: bar.advance(task, steps)
 
 
 def write_result(args, data) -> None:
