@@ -35,13 +35,15 @@ SIMULATOR_MODULES = ("pybullet", "numba", "pettingzoo")
 
 
 def package_sources() -> dict[str, str]:
-    """{module name: source} of every module of the installed package, from the checkout."""
+    """{module name: source} of every module of the installed package, from the checkout; a package's name
+    (its ``__init__.py``) is listed in PACKAGES too."""
     sources = {}
     for package, folder in SOURCES.items():
         for path in folder.rglob("*.py"):
             parts = list(path.relative_to(folder).with_suffix("").parts)
             if parts[-1] == "__init__":
                 parts.pop()
+                PACKAGES.add(".".join([package] + parts))
             name = ".".join([package] + parts)
             if name.startswith(("pb_pursuit.training", "pb_pursuit.sim2real")) and package == "pb_pursuit":
                 continue
@@ -49,9 +51,12 @@ def package_sources() -> dict[str, str]:
     return sources
 
 
+PACKAGES: set = set()  # the modules that are packages (their relative imports start at themselves)
+
+
 def imported_modules(name: str, source: str, known: set) -> list[tuple[str, int]]:
     """(module, line) of every pb_pursuit module or external top-level package that ``source`` imports."""
-    is_package = any(other.startswith(name + ".") for other in known) or name == "pb_pursuit"
+    is_package = name in PACKAGES
     found = []
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
@@ -79,18 +84,37 @@ def rank(module: str) -> tuple[int, str] | None:
     return FACADE_RANK, "pb_pursuit"
 
 
+def loaded_with(name: str, imports: dict) -> set:
+    """Every pb_pursuit module that importing ``name`` runs: what it imports, their parent packages, and so on."""
+    seen, todo = set(), [name]
+    while todo:
+        module = todo.pop()
+        parts = module.split(".")
+        for k in range(1, len(parts) + 1):
+            step = ".".join(parts[:k])
+            if step in imports and step not in seen:
+                seen.add(step)
+                todo.extend(m for m, _ in imports[step] if m.split(".")[0] == "pb_pursuit")
+    return seen
+
+
 def violations(sources: dict[str, str]) -> list[str]:
     """Every import that runs against the layers, as 'file:line: importer imports imported (why)'."""
     known = set(sources)
+    imports = {name: imported_modules(name, source, known) for name, source in sources.items()}
     found = []
-    for name, source in sorted(sources.items()):
+    for name in sorted(sources):
         mine = rank(name)
         if mine is None:
             continue
-        for imported, line in imported_modules(name, source, known):
+        if any(name == p or name.startswith(p + ".") for p in NO_SIMULATOR):
+            for module in sorted(loaded_with(name, imports)):
+                for imported, line in imports[module]:
+                    if imported.split(".")[0] in SIMULATOR_MODULES:
+                        found.append(f"{name}:{line}: loads {imported} through {module} (this layer must load "
+                                     f"without the simulator)")
+        for imported, line in imports[name]:
             top = imported.split(".")[0]
-            if any(name == p or name.startswith(p + ".") for p in NO_SIMULATOR) and top in SIMULATOR_MODULES:
-                found.append(f"{name}:{line}: imports {imported} (this layer must load without the simulator)")
             if top != "pb_pursuit":
                 continue
             theirs = rank(imported)
@@ -114,6 +138,9 @@ def test_imports_point_one_way():
     ("pb_pursuit.core.kernel", "from pb_pursuit.envs.runner import RunnerEnv", "a higher layer"),
     ("pb_pursuit.game.config", "def f():\n    from pb_pursuit import policies\n", "a higher layer"),
     ("pb_pursuit.policies.files", "import numba", "without the simulator"),
+    ("pb_pursuit.policies.baselines", "from pb_pursuit.common import vocabulary\nimport pb_pursuit.core.kernel",
+     "loads numba through pb_pursuit.core"),
+    ("pb_pursuit.training", "from ..cli import main", "a higher layer"),
     ("pb_pursuit.training", "from pb_pursuit.sim2real import twin", "independent sibling"),
     ("pb_pursuit.perturb.latency", "from ..envs import wrappers", "a higher layer"),
     ("pb_pursuit.sysid.fit", "import pb_pursuit", "a higher layer"),
@@ -122,7 +149,8 @@ def test_the_contract_catches_an_arrow_that_runs_back_up(importer, source, broke
     sources = package_sources()
     sources[importer] = source
     found = violations(sources)
-    assert len(found) == 1 and broken in found[0] and found[0].startswith(importer)
+    assert found and all(broken in line for line in found), found
+    assert any(line.startswith(f"{importer}:") for line in found)
 
 
 def _imported_after(code: str) -> list[str]:

@@ -96,34 +96,28 @@ class RecordedEpisode:
 
 
 def record_episodes(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, episodes: int) -> list:
-    """APF against PID on the seeded random spawns 0, 1, ...: what each episode's replays need."""
-    from pb_pursuit.envs.pilots import Pilot, resolve_policy
-    from pb_pursuit.envs.pursuit_evasion import parallel_env
+    """APF against PID on the seeded random spawns 0, 1, ... (flown as `pb-pursuit eval` flies them): what each
+    episode's replays need."""
+    from pb_pursuit.eval.episodes import EpisodeWorker, EvalJob
 
-    env = parallel_env(n_chasers=drones - 1, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz)
-    with contextlib.closing(env):
-        cfg = env.config
-        runner = Pilot(resolve_policy("apf", cfg, "runner"), env, "runner")
-        chasers = Pilot(resolve_policy("pid", cfg, "chaser"), env, "chaser")
-        scale = np.column_stack([np.repeat(cfg.speed_limits[:, None], 3, axis=1), np.full(cfg.n_drones, cfg.omega_max)])
+    worker = EpisodeWorker(EvalJob("apf", "pid", n_chasers=drones - 1, scenario="random",
+                                   game=(("ctrl_hz", ctrl_hz), ("physics", physics), ("pyb_hz", pyb_hz))))
+    env = worker.env
+    try:
         recorded = []
         for seed in range(episodes):
-            env.reset(seed=seed)
-            start = (env.sim.positions, env.sim.yaws, env.target.copy())
             actions, commands, cut = [], [], []
-            while env.agents:
-                step = runner.actions(["runner"])
-                step.update(chasers.actions([a for a in env.agents if a != "runner"]))
+            for step, _, terminations in worker.steps(seed):
+                if step is None:
+                    start = (env.sim.positions, env.sim.yaws, env.target.copy())
+                    continue
                 actions.append(step)
-                live = np.array([agent in step for agent in env.possible_agents])
-                flown = np.zeros((cfg.n_drones, 4))
-                flown[live, :cfg.action_dim] = np.clip([step[a] for a in env.possible_agents if a in step], -1, 1)
-                commands.append(flown * scale)
-                _, _, terminations, _, _ = env.step(step)
-                crashed = [k for k, agent in enumerate(env.possible_agents) if terminations.get(agent) and env.agents]
-                cut.append(np.isin(np.arange(cfg.n_drones), crashed))
+                commands.append(env.commands)
+                cut.append([bool(terminations.get(agent)) and bool(env.agents) for agent in env.possible_agents])
             recorded.append(RecordedEpisode(*start, actions, np.array(commands), np.array(cut)))
         return recorded
+    finally:
+        worker.close()
 
 
 def episode_replay_rates(recorded: list, physics: str, pyb_hz: int, ctrl_hz: int, repeats: int) -> dict:
@@ -140,8 +134,9 @@ def episode_replay_rates(recorded: list, physics: str, pyb_hz: int, ctrl_hz: int
                        scenario=lambda rng, config: starts["next"])
     steps = sum(len(episode.actions) for episode in recorded)
     best = {"env": np.inf, "simulator": np.inf, "reset": np.inf}
-    with Simulator(drones, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz) as sim, contextlib.closing(env):
-        for _ in range(repeats + 1):  # the first pass warms up, the others count
+    with contextlib.closing(env), Simulator(drones, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz,
+                                            params=list(env.sim.params)) as sim:
+        for repeat in range(repeats + 1):  # the first pass warms up, the others count
             spent = {"env": 0.0, "simulator": 0.0, "reset": 0.0}
             for episode in recorded:
                 starts["next"] = Spawn(episode.target, episode.positions[0], episode.positions[1:], episode.yaws)
@@ -158,7 +153,7 @@ def episode_replay_rates(recorded: list, physics: str, pyb_hz: int, ctrl_hz: int
                     if cut.any():
                         sim.cut_motors(cut)
                 spent["simulator"] += time.perf_counter() - start
-            if _ > 0:
+            if repeat > 0:
                 best = {key: min(best[key], spent[key]) for key in best}
     return {"episodes": len(recorded), "episode_steps": steps, "env_episode_steps_per_s": round(steps / best["env"]),
             "simulator_episode_steps_per_s": round(steps / best["simulator"]),

@@ -1,7 +1,7 @@
 """`pb-pursuit view`: one episode of the game between two policies, watched in PyBullet's GUI or recorded to MP4.
 
-Each side is flown by a `pb_pursuit.policies.load` policy through a `pb_pursuit.envs.pilots.Pilot`, which shows it
-its observations in its own ``frame`` (the scripted baselines want their yaw frame). A
+Each side is flown through `pb_pursuit.eval.episodes.EpisodeWorker` (the same policy specs and seeding as
+`pb-pursuit eval`), whose pilots show each policy its observations built the way it was trained. A
 video is drawn headless by PyBullet's TinyRenderer and written with OpenCV (mp4v) at ctrl_hz / every frames
 per second, so that it plays at real speed.
 """
@@ -30,38 +30,29 @@ def play(runner: str = "apf", chasers: str = "pid", n_chasers: int = 2, scenario
     ``width`` x ``height`` from the default camera, else show it in the GUI. ``progress`` is called after each
     step. Returns the outcome, the steps flown, the simulated seconds, the runner's final distance to the
     target [m] and, with a video, its path and frame count."""
-    from pb_pursuit.envs.pilots import Pilot, resolve_policy  # here, so that the command line starts without PyBullet
-    from pb_pursuit.envs.pursuit_evasion import PursuitEvasionEnv
+    from pb_pursuit.eval.episodes import EpisodeWorker, EvalJob  # here: the command line starts without PyBullet
 
     check_count("every", every, minimum=1)
     if video is not None and Path(video).suffix.lower() != ".mp4":
         raise ValueError(f"video must be a path ending in .mp4, got {video!r}")
     camera = Camera.overlooking(width=width, height=height)
-    env = PursuitEvasionEnv(n_chasers=n_chasers, scenario=scenario, physics=physics, max_steps=max_steps,
-                            render_mode="human" if video is None else "rgb_array", camera=camera)
+    render_mode = "human" if video is None else "rgb_array"
+    worker = EpisodeWorker(EvalJob(runner=runner, chasers=chasers, n_chasers=n_chasers, scenario=scenario,
+                                   game=(("camera", camera), ("max_steps", max_steps), ("physics", physics),
+                                         ("render_mode", render_mode))))
+    env, cfg = worker.env, worker.env.config
     try:
-        cfg = env.config
-        runner_pilot = Pilot(resolve_policy(runner, cfg, "runner"), env, "runner")
-        chaser_pilot = Pilot(resolve_policy(chasers, cfg, "chaser"), env, "chaser")
-        runner_pilot.seed(seed, stream=3)
-        chaser_pilot.seed(seed)
-        _, infos = env.reset(seed=seed)
         recorder = _Mp4(video, cfg.ctrl_hz / every, (width, height)) if video is not None else None
         with recorder or contextlib.nullcontext():
-            if recorder:
-                recorder.write(env.render())
-            steps, last = 0, infos
-            while env.agents:
-                actions = runner_pilot.actions(["runner"])
-                actions.update(chaser_pilot.actions([a for a in env.agents if a != "runner"]))
-                _, _, _, _, last = env.step(actions)
-                steps += 1
+            steps = -1
+            for _, infos, _ in worker.steps(seed):
+                last, steps = infos, steps + 1
                 if recorder and steps % every == 0:
                     recorder.write(env.render())
-                if progress:
+                if progress and steps:
                     progress()
     finally:
-        env.close()
+        worker.close()
     info = last["runner"]
     result = {"outcome": info["outcome"], "steps": steps, "seconds": steps / cfg.ctrl_hz,
               "runner_target_distance": float(np.linalg.norm(info["target"] - info["pos"]))}

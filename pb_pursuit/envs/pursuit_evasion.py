@@ -203,6 +203,12 @@ class PursuitEvasionEnv(ParallelEnv):
             self._state = self.sim.state
         return self._state
 
+    @property
+    def commands(self) -> np.ndarray:
+        """(n, 4) the velocity commands the last step sent to the simulator: body vx, vy, vz [m/s] and yaw rate
+        [rad/s], zero for the drones out of the game; a copy."""
+        return self._cmd.copy()
+
     def set_perturbations(self, randomization=_KEEP, latency=_KEEP) -> None:
         """Change the randomisation and/or the latency (specs as for the constructor) from the next reset; the
         episode under way keeps its own. A bad spec raises ValueError and changes nothing."""
@@ -241,7 +247,7 @@ class PursuitEvasionEnv(ParallelEnv):
         if self.perturbations.gusty or self.perturbations.keeps_history:
             self.perturbations.started(self.sim, self.state)
         pos = self.sim.positions
-        self._history.start(self._frames(pos))
+        self._history.start(self._frames())
         return self._observations(self.agents), self._infos(pos, self.agents)
 
     def step(self, actions):
@@ -256,7 +262,7 @@ class PursuitEvasionEnv(ParallelEnv):
         truncations = dict.fromkeys(live, result.outcome == "timeout")
         for k in crashed:
             terminations[self.possible_agents[k]] = True
-        self._frames(pos, out=self._history.advance())
+        self._frames(out=self._history.advance())
         observations = self._observations(live)
         infos = self._infos(pos, live)
         if ended:
@@ -350,9 +356,9 @@ class PursuitEvasionEnv(ParallelEnv):
         if action.shape != (self.config.action_dim,):
             raise ValueError(f"action of {agent} must have shape ({self.config.action_dim},), got {action.shape}")
 
-    def _frames(self, pos, out=None):
-        """The observation frames from the true positions ``pos`` (n, 3), or from the perturbed view of the
-        state when observations are delayed or noisy."""
+    def _frames(self, out=None):
+        """The observation frames from the Simulator's true state, or from the perturbed view of it when
+        observations are delayed or noisy; written to ``out`` (n, width) if given."""
         if self.perturbations.corrupts_observations:
             pos, vel, yaws = self.perturbations.observe(self.state)
             return self._layout.frames(self.target, pos, vel, yaws, out=out)
@@ -397,8 +403,9 @@ def _clip_and_scale_rows(actions, scale, rows, out):
 
 
 def _observation_spaces(cfg, widths) -> list:
-    """One Box per agent of the given frame widths: relative positions bounded by the room (by its diagonal in
-    the yaw frame), velocities by twice the fastest vmax, repeated for each frame of the history."""
+    """One Box per agent of the given frame widths, repeated for each frame of the history: in the world frame,
+    relative positions bounded by the room and velocities by twice the fastest vmax; in the yaw frame, where a
+    rotated vector can point anywhere, every entry by the room's diagonal."""
     extent = np.asarray(cfg.arena.size)
     spaces = []
     for width in widths:

@@ -19,8 +19,8 @@ def batches(seeds: list[int], size: int = BATCH) -> list[list[int]]:
     return [seeds[k:k + size] for k in range(0, len(seeds), size)]
 
 
-def run_here(job: EvalJob, seeds: list[int], progress=None) -> list[dict]:
-    worker = EpisodeWorker(job)
+def run_here(worker: EpisodeWorker, seeds: list[int], progress=None) -> list[dict]:
+    """The episodes in this process, on ``worker`` (closed afterwards)."""
     try:
         rows = []
         for seed in seeds:
@@ -52,10 +52,14 @@ def run_pool(job: EvalJob, seeds: list[int], workers: int, progress=None) -> lis
     with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_pool_worker,
                                                 initargs=(job,)) as pool:
         pending = {pool.submit(_run_pool_batch, batch): len(batch) for batch in batches(seeds)}
-        for done in concurrent.futures.as_completed(pending):
-            rows.extend(done.result())
-            if progress:
-                progress(pending[done])
+        try:
+            for done in concurrent.futures.as_completed(pending):
+                rows.extend(done.result())
+                if progress:
+                    progress(pending[done])
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)  # a failed batch stops the rest, not after them
+            raise
     return rows
 
 
@@ -75,8 +79,8 @@ def run_ray(job: EvalJob, seeds: list[int], workers: int, address: str | None = 
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     try:
         actor = ray.remote(num_cpus=1)(EpisodeWorker)
-        actors = [actor.remote(job) for _ in range(workers)]
         queue, rows, running = batches(seeds), [], {}
+        actors = [actor.remote(job) for _ in range(min(workers, len(queue)))]
         for handle in actors:
             if queue:
                 batch = queue.pop(0)

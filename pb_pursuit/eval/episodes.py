@@ -1,6 +1,6 @@
 """One evaluation job and the worker that flies its episodes: the game and both sides' pilots are built once
 and kept between episodes; each episode is seeded on its own, so it is the same wherever and after whatever it
-runs."""
+runs. `pb-pursuit view` and the bench's recordings fly their episodes through it too."""
 from __future__ import annotations
 
 import dataclasses
@@ -40,26 +40,36 @@ class EpisodeWorker:
             self.env.close()
             raise
 
-    def run(self, seed: int) -> dict:
-        """Episode ``seed``: its outcome, the env steps it took and the closest any chaser came to the runner."""
+    def steps(self, seed: int):
+        """Fly episode ``seed``: yields (None, infos, {}) after the reset, then (actions, infos, terminations) after
+        every step until the episode ends. The runner's pilot takes stream 3 of the seed, the chasers' stream 2
+        (`Pilot.seed`), apart from the env's spawns and perturbations."""
         env = self.env
         self.runner.seed(seed, stream=3)
         if self.chasers:
             self.chasers.seed(seed)
-        env.reset(seed=seed)
+        _, infos = env.reset(seed=seed)
         self.runner.reset()
         if self.chasers:
             self.chasers.reset()
-        closest, steps, infos = np.inf, 0, {}
+        yield None, infos, {}
         while env.agents:
             actions = self.runner.actions(["runner"])
             if self.chasers:
                 actions.update(self.chasers.actions([a for a in env.agents if a != "runner"]))
-            _, _, _, _, infos = env.step(actions)
+            _, _, terminations, _, infos = env.step(actions)
+            yield actions, infos, terminations
+
+    def run(self, seed: int) -> dict:
+        """Episode ``seed``: its outcome, the env steps it took and the closest a chaser still in the game came
+        to the runner [m] (None without chasers)."""
+        closest, steps, infos = np.inf, -1, {}
+        for _, infos, _ in self.steps(seed):
             steps += 1
-            if env.config.n_chasers:
-                pos = env.sim.positions
-                closest = min(closest, float(np.linalg.norm(pos[1:] - pos[0], axis=1).min()))
+            runner = infos["runner"]["pos"]
+            for agent, info in infos.items():
+                if agent != "runner":
+                    closest = min(closest, float(np.linalg.norm(info["pos"] - runner)))
         return {"seed": int(seed), "outcome": infos["runner"]["outcome"], "steps": steps,
                 "min_chaser_distance": None if np.isinf(closest) else round(closest, 6)}
 

@@ -35,14 +35,16 @@ the episodes were spread, so the same call returns the same dict with any worker
         settings["runner_vmax"] = runner_speed
     job = EvalJob(runner=runner, chasers=chasers, n_chasers=n_chasers, scenario=scenario,
                   game=tuple(sorted(settings.items())))
-    EpisodeWorker(job).close()  # builds the game and both pilots here: every mistake is raised before any work
+    here = EpisodeWorker(job)  # builds the game and both pilots here: every mistake is raised before any work
     seeds = [seed + e for e in range(episodes)]
-    if backend == "ray":
-        rows = backends.run_ray(job, seeds, workers, ray_address, progress)
-    elif workers == 1:
-        rows = backends.run_here(job, seeds, progress)
+    if backend == "local" and workers == 1:
+        rows = backends.run_here(here, seeds, progress)
     else:
-        rows = backends.run_pool(job, seeds, min(workers, episodes), progress)
+        here.close()
+        if backend == "ray":
+            rows = backends.run_ray(job, seeds, workers, ray_address, progress)
+        else:
+            rows = backends.run_pool(job, seeds, min(workers, episodes), progress)
     scenario_name = scenario if isinstance(scenario, str) else scenario.name
     return {"runner": runner, "chasers": chasers, "n_chasers": n_chasers, "scenario": scenario_name, "angle": angle,
             "dynamics": dynamics, "runner_speed": runner_speed, "seed": seed, "game": dict(game), **summarise(rows)}

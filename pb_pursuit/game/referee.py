@@ -88,26 +88,26 @@ class Referee:
             for a, b in contacts:
                 if a == 0:
                     runner_hits.add(b)
-                elif active[a]:
-                    # contacts hold drone pairs (a, b) with a < b, so b is a surface, the target or a teammate:
-                    # every one of them is fatal to a chaser
-                    hit.add(a)
-                    if isinstance(b, int) and active[b]:
-                        hit.add(b)
+                else:
+                    # contacts hold drone pairs (a, b) with a < b, so b is a surface, the target or a teammate
+                    # (in the game or lying where it crashed): every one of them is fatal to a chaser in the game
+                    hit.update(k for k in ((a, b) if isinstance(b, int) else (a,)) if active[k])
             crashed = tuple(sorted(hit))
-        captured = any(isinstance(b, int) and active[b] for b in runner_hits)
+        # the chasers in the game when the step began: a capture is theirs, even by one that crashed doing it
+        in_game = active.copy()
+        captured = any(isinstance(b, int) and in_game[b] for b in runner_hits)
+        if self._by_distance:
+            captured = captured or self._within_capture_distance(pos, in_game)
+            if self._within_arrival_distance(pos):
+                runner_hits.add("target")
         remaining = cfg.max_steps - step  # steps the episode could still have run
         if crashed:
             out = list(crashed)
-            rewards[out] -= cfg.c2 + self._chaser_crash_cost(remaining)
             active[out] = False
+            rewards[out] -= cfg.c2 + self._chaser_crash_cost(remaining, teammates_left=int(active[1:].sum()))
             self._rewards[out] = 0.0
         if self._too_close:
             _charge_too_close(pos, active, self._apart, cfg.d_eps, cfg.c2, self._per_step, rewards)
-        if self._by_distance:
-            captured = captured or self._within_capture_distance(pos)
-            if self._within_arrival_distance(pos):
-                runner_hits.add("target")
 
         outcome = None
         if captured:
@@ -125,29 +125,29 @@ class Referee:
                 rewards[1:][active[1:]] += remaining * cfg.step_penalty
         elif outcome in ("captured", "runner_crash"):
             rewards[0] -= cfg.c2 - (remaining * cfg.step_penalty if charges_remaining else 0.0)
-            rewards[1:][active[1:]] += cfg.c1
+            rewards[1:][in_game[1:]] += cfg.c1
         elif outcome == "timeout":
             progress = cfg.c1 * (1.0 - np.linalg.norm(self.target - pos[0]) / self.start_distance)
             rewards[0] += max(progress, -cfg.c2) if charges_remaining else progress
         return StepResult(rewards, outcome, crashed)
 
-    def _chaser_crash_cost(self, remaining: int) -> float:
+    def _chaser_crash_cost(self, remaining: int, teammates_left: int) -> float:
         """What a chaser that crashes with ``remaining`` steps to go pays beyond C2 (``crash_cost="remaining"``):
-        the step penalties it would still have paid, and the most too-close penalties it could still have
-        incurred (one a step per step, one every other step per approach), so that no crash pays better than
-        staying in the game whatever happens next."""
+        the step penalties it would still have paid, and, while ``teammates_left`` are still in the game, the
+        most too-close penalties it could still have incurred (one a step per step, one every other step per
+        approach), so that no crash pays better than staying in the game whatever happens next."""
         cfg = self.config
         if cfg.crash_cost != "remaining":
             return 0.0
         too_close = 0.0
-        if cfg.n_chasers > 1:
+        if teammates_left:
             too_close = cfg.c2 * (remaining if cfg.too_close == "per_step" else remaining // 2)
         return remaining * -cfg.step_penalty + too_close
 
-    def _within_capture_distance(self, pos) -> bool:
-        """A chaser still in the game within ``capture_distance`` of the runner (centre to centre)."""
+    def _within_capture_distance(self, pos, in_game) -> bool:
+        """A chaser of ``in_game`` within ``capture_distance`` of the runner (centre to centre)."""
         gaps = np.linalg.norm(pos[1:] - pos[0], axis=1)
-        return bool(np.any(gaps[self.active[1:]] < self.config.capture_distance))
+        return bool(np.any(gaps[in_game[1:]] < self.config.capture_distance))
 
     def _within_arrival_distance(self, pos) -> bool:
         """The runner's centre within ``arrival_distance`` of the target box's centre."""

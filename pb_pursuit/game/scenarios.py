@@ -80,7 +80,7 @@ def paper_test_spawn(rng: np.random.Generator, config: GameConfig) -> Spawn:
 # where two 30 cm colliders no longer overlap on the 10 degree line (2 d sin(10) > 0.5 m) to just short of
 # the target, and the runner's noise is a 0.1 m ball.
 FLIGHT_ARENA = ArenaConfig(size=(8.0, 7.0, 4.0), target_position=(-2.0, 0.8, 1.0), target_size=(0.2, 0.3, 0.2))
-FLIGHT_TARGET = np.array([-2.0, 0.8, 1.0])
+FLIGHT_TARGET = np.array(FLIGHT_ARENA.target_position)
 FLIGHT_RUNNER = np.array([0.45, 1.3, 1.0])
 FLIGHT_RUNNER_NOISE = 0.1
 FLIGHT_ANGLES = (60.0, 40.0, 30.0, 22.5, 15.0, 10.0)  # degrees from the line of sight
@@ -122,24 +122,38 @@ class FlightGeometry:
                         maximum=len(FLIGHT_POINTS) - 1)
 
     def check(self, config: GameConfig) -> None:
-        """ValueError unless the game has the flights' two chasers."""
+        """ValueError unless the game has the flights' two chasers and a room that holds every start this
+        scenario can draw (with the runner's noise and a drone's half size to spare)."""
         if config.n_chasers != 2:
             raise ValueError(f"the flight geometry places two chasers mirrored about the line of sight; "
                              f"n_chasers must be 2, got {config.n_chasers}")
+        angles = FLIGHT_ANGLES if self.angle is None else (self.angle,)
+        points = FLIGHT_POINTS if self.point is None else (FLIGHT_POINTS[self.point],)
+        starts = [FLIGHT_TARGET, FLIGHT_RUNNER] + [c for a in angles for d in points
+                                                   for c in _mirrored(FLIGHT_RUNNER, a, d)]
+        if not config.arena.contains(np.array(starts), margin=FLIGHT_RUNNER_NOISE + 0.15):
+            raise ValueError(f"the flight geometry's starts do not fit the room {config.arena.bounds().tolist()}: "
+                             f"keep the scenario's own room (8 x 7 x 4 m) or give a larger one")
 
     def spawn(self, rng: np.random.Generator, config: GameConfig) -> Spawn:
         direction = rng.normal(size=3)
         runner = FLIGHT_RUNNER + direction / np.linalg.norm(direction) * FLIGHT_RUNNER_NOISE * rng.uniform() ** (1 / 3)
         angle = self.angle if self.angle is not None else FLIGHT_ANGLES[rng.integers(len(FLIGHT_ANGLES))]
         distance = FLIGHT_POINTS[self.point if self.point is not None else rng.integers(len(FLIGHT_POINTS))]
-        sight = FLIGHT_TARGET[:2] - runner[:2]
-        sight /= np.linalg.norm(sight)
-        chasers = []
-        for side in (1.0, -1.0):
-            c, s = np.cos(np.radians(side * angle)), np.sin(np.radians(side * angle))
-            along = np.array([c * sight[0] - s * sight[1], s * sight[0] + c * sight[1]])
-            chasers.append(np.array([*(runner[:2] + distance * along), runner[2]]))
-        return Spawn(FLIGHT_TARGET.copy(), runner, np.array(chasers), spawn_yaws(rng, config))
+        return Spawn(FLIGHT_TARGET.copy(), runner, _mirrored(runner, angle, distance), spawn_yaws(rng, config))
+
+
+def _mirrored(runner, angle: float, distance: float) -> np.ndarray:
+    """The two chaser starts (2, 3): ``distance`` from ``runner`` on the lines ``angle`` [deg] either side of
+    the line of sight to the target, at the runner's height."""
+    sight = FLIGHT_TARGET[:2] - runner[:2]
+    sight = sight / np.linalg.norm(sight)
+    chasers = []
+    for side in (1.0, -1.0):
+        c, s = np.cos(np.radians(side * angle)), np.sin(np.radians(side * angle))
+        along = np.array([c * sight[0] - s * sight[1], s * sight[0] + c * sight[1]])
+        chasers.append(np.array([*(runner[:2] + distance * along), runner[2]]))
+    return np.array(chasers)
 
 
 SCENARIOS = {

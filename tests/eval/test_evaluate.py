@@ -24,12 +24,13 @@ def test_wilson_interval(successes, trials, low, high):
 
 
 def test_the_same_episodes_with_one_worker_two_workers_and_ray():
-    settings = dict(runner="apf", chasers="random", episodes=6, seed=40, max_steps=120)
+    # 12 episodes: batches of 5 go to both workers, and a worker flies a third batch on a game it already used
+    settings = dict(runner="apf", chasers="random", episodes=12, seed=40, max_steps=120)
     here = evaluate(**settings)
     assert here == evaluate(**settings, workers=2)
     pytest.importorskip("ray")
     assert here == evaluate(**settings, workers=2, backend="ray")
-    assert [row["seed"] for row in here["per_episode"]] == list(range(40, 46))
+    assert [row["seed"] for row in here["per_episode"]] == list(range(40, 52))
 
 
 def test_the_cli_writes_the_result_and_every_episode(tmp_path, capsys):

@@ -96,3 +96,34 @@ def test_distance_judging_captures_and_arrives_as_the_flights_did():
     contact = Referee(GameConfig(n_chasers=2, max_steps=T))
     contact.start(RUNNER, TARGET)
     assert contact.judge([], np.array([RUNNER, RUNNER + [0.34, 0, 0], FAR]), 1).outcome is None
+
+
+def _referee(**settings):
+    referee = Referee(GameConfig(n_chasers=2, max_steps=T, **settings))
+    referee.start(RUNNER, TARGET)
+    return referee
+
+
+def test_touching_a_crashed_teammate_is_a_crash_whichever_its_index():
+    for dead, alive in ((1, 2), (2, 1)):
+        referee = _referee()
+        referee.judge([(dead, "floor")], np.array([RUNNER, CHASER_0, FAR]), 1)
+        assert not referee.active[dead] and referee.active[alive]
+        result = referee.judge([(min(dead, alive), max(dead, alive))], np.array([RUNNER, CHASER_0, FAR]), 2)
+        assert result.crashed == (alive,)
+
+
+def test_a_chaser_that_crashes_while_capturing_shares_the_capture():
+    referee = _referee()
+    result = referee.judge([(0, 1), (1, "wall")], np.array([RUNNER, CHASER_0, FAR]), 2)
+    assert result.outcome == "captured" and result.crashed == (1,)
+    crash_cost = 1000 + (T - 2) * (10000 / T + 1000)  # C2, the remaining steps, the most too-close penalties
+    assert result.rewards[1] == pytest.approx(-10000 / T - crash_cost + 1000)
+    assert result.rewards[2] == pytest.approx(-10000 / T + 1000)
+
+
+def test_chasers_crashing_together_are_not_charged_too_close_penalties_they_could_not_incur():
+    referee = _referee()
+    result = referee.judge([(1, 2)], np.array([RUNNER, CHASER_0, NEAR]), 1)
+    assert result.crashed == (1, 2)
+    np.testing.assert_allclose(result.rewards[1:], -10000 / T - 1000 - (T - 1) * 10000 / T)

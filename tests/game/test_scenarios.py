@@ -6,7 +6,6 @@ import pytest
 
 from pb_pursuit import game, pursuit_evasion_v0
 from pb_pursuit.common.vocabulary import SCENARIO_NAMES
-from pb_pursuit.policies import load
 
 
 def test_every_scenario_name_is_known_to_the_vocabulary():
@@ -53,24 +52,28 @@ def test_drawn_lines_and_points_cover_the_flights(make_game):
     assert angles == set(game.FLIGHT_ANGLES)
 
 
-def test_a_flight_episode_is_judged_by_distance(make_game):
-    env = make_game(scenario=game.FlightGeometry(angle=15.0, point=0))
-    runner, chasers = load("apf", role="runner"), load("pid", role="chaser")
-    outcomes = []
-    for seed in range(3):
-        obs, infos = env.reset(seed=seed)
-        while env.agents:
-            actions = {"runner": runner.act(obs["runner"][None])[0]}
-            actions.update(zip(["chaser_0", "chaser_1"], chasers.act(np.stack([obs["chaser_0"], obs["chaser_1"]]))))
-            obs, _, _, _, infos = env.step(actions)
-        gaps = [np.linalg.norm(infos[a]["pos"] - infos["runner"]["pos"]) for a in ("chaser_0", "chaser_1")]
-        outcome = infos["runner"]["outcome"]
-        outcomes.append(outcome)
-        if outcome == "captured":  # within 0.35 m, or touching first (30 cm colliders, corner to corner)
-            assert min(gaps) < 0.45
-        if outcome == "reached":
-            assert np.linalg.norm(infos["runner"]["target"] - infos["runner"]["pos"]) < 0.35
-    assert set(outcomes) <= {"captured", "reached", "timeout", "runner_crash"}
+def test_distance_judging_captures_before_any_contact(make_game):
+    def closing_in(rng, config):
+        return game.Spawn(np.array([-2.0, 0.8, 1.0]), np.array([1.0, 0.0, 1.0]),
+                          np.array([[1.8, 0.0, 1.0], [1.0, -2.5, 1.0]]), np.zeros(3))
+
+    outcomes = {}
+    for judge in ("distance", "contact"):
+        env = make_game(scenario=closing_in, arena=game.FLIGHT_ARENA, judge=judge, frame="world",
+                        yaw_spawn="zero", action_dim=3)
+        _, infos = env.reset(seed=0)
+        steps = 0
+        while env.agents and steps < 200:
+            _, _, _, _, infos = env.step({"runner": np.zeros(3), "chaser_0": np.array([-0.4, 0, 0]),
+                                          "chaser_1": np.zeros(3)})
+            steps += 1
+            if env.agents == [] or judge == "contact" and steps == outcomes["distance"][1]:
+                break
+        gap = np.linalg.norm(infos["chaser_0"]["pos"] - infos["runner"]["pos"])
+        outcomes[judge] = (infos["runner"].get("outcome"), steps, gap, env.sim.contacts)
+    outcome, steps, gap, contacts = outcomes["distance"]
+    assert outcome == "captured" and 0.3 < gap < 0.35 and contacts == []  # within 0.35 m, not touching
+    assert outcomes["contact"][0] is None and outcomes["contact"][1] == steps  # contacts alone: not yet
 
 
 def test_bad_flight_settings_are_refused():
@@ -82,3 +85,5 @@ def test_bad_flight_settings_are_refused():
         pursuit_evasion_v0.parallel_env(n_chasers=3, scenario="flight-geometry")
     with pytest.raises(ValueError, match="scenario must be one of"):
         pursuit_evasion_v0.parallel_env(scenario="flight")
+    with pytest.raises(ValueError, match="starts do not fit the room"):
+        pursuit_evasion_v0.parallel_env(scenario="flight-geometry", arena=game.GameConfig().arena)
