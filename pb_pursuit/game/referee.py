@@ -78,21 +78,22 @@ class Referee:
         `Simulator.contacts`) and the new positions (n, 3); chasers that crashed leave the game."""
         cfg, active = self.config, self.active
         rewards = self._rewards.copy()
-        if not contacts and not self._by_distance and step < cfg.max_steps:  # the common step: nothing happened
+        runner_hits, hit = set(), set()
+        for a, b in contacts:
+            if a == 0:
+                runner_hits.add(b)
+            else:
+                # contacts hold drone pairs (a, b) with a < b, so b is a surface, the target or a teammate (in
+                # the game or lying where it crashed): every one of them is fatal to a chaser in the game
+                if active[a]:
+                    hit.add(a)
+                if isinstance(b, int) and active[b]:
+                    hit.add(b)
+        if not runner_hits and not hit and not self._by_distance and step < cfg.max_steps:  # nothing happened
             if self._too_close:
                 _charge_too_close(pos, active, self._apart, cfg.d_eps, cfg.c2, self._per_step, rewards)
             return StepResult(rewards, None, ())
-        runner_hits, crashed = set(), ()
-        if contacts:
-            hit = set()
-            for a, b in contacts:
-                if a == 0:
-                    runner_hits.add(b)
-                else:
-                    # contacts hold drone pairs (a, b) with a < b, so b is a surface, the target or a teammate
-                    # (in the game or lying where it crashed): every one of them is fatal to a chaser in the game
-                    hit.update(k for k in ((a, b) if isinstance(b, int) else (a,)) if active[k])
-            crashed = tuple(sorted(hit))
+        crashed = tuple(sorted(hit))
         # the chasers in the game when the step began: a capture is theirs, even by one that crashed doing it
         in_game = active.copy()
         captured = any(isinstance(b, int) and in_game[b] for b in runner_hits)
