@@ -18,7 +18,7 @@ def evaluate(runner: str, chasers: str, episodes: int, scenario: str = "paper-te
     $RAY_ADDRESS, else a local Ray). ``runner_speed`` [m/s] is the runner's vmax (the chasers keep the game's),
     ``dynamics`` "tello" or "paper"; other keywords are game settings. ``progress(n)`` is called as episodes
     finish. Returns `pb_pursuit.eval.results.summarise`'s dict plus the settings: nothing in it depends on how
-the episodes were spread, so the same call returns the same dict with any workers or backend.
+    the episodes were spread, so the same call returns the same dict with any workers or backend.
 
     Everything is checked before any episode runs: bad specs, contracts that do not fit the game and unknown
     settings raise ValueError (FileNotFoundError for a missing file)."""
