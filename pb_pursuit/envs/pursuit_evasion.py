@@ -89,6 +89,7 @@ almost perfectly, weigh 100 g and feel no aerodynamic effect (`pb_pursuit.core.p
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import sys
 import time
@@ -101,6 +102,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
 from pb_pursuit import game
+from pb_pursuit.common.checks import check_count
 from pb_pursuit.core.camera import Camera
 from pb_pursuit.core.params import DYNAMICS, as_params
 from pb_pursuit.core.simulator import Simulator
@@ -185,6 +187,8 @@ class PursuitEvasionEnv(ParallelEnv):
         self._np_random = np.random.default_rng()
         self._wall_start = None
         self._state = None  # `state`, built when first asked for after each reset or step
+        self._steps = None  # control steps flown this episode; None before the first reset
+        self._closed = False
 
     def _observation_gather(self, widths):
         """Agent k's observation is history[k, :, :width_k] flattened: the indices of one gather of all of them
@@ -226,6 +230,9 @@ class PursuitEvasionEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ episode
     def reset(self, seed=None, options=None):
+        self._require_open()
+        if seed is not None:
+            check_count("seed", seed)
         if self._next_perturbations is not None:
             self.perturbations, self._next_perturbations = self._next_perturbations, None
             self.metadata["render_fps"] = self.config.ctrl_hz / self.perturbations.action_repeat
@@ -252,6 +259,10 @@ class PursuitEvasionEnv(ParallelEnv):
 
     def step(self, actions):
         live = self.agents
+        if not live:
+            self._require_open()
+            raise RuntimeError("step() needs a running episode: call reset() first" if self._steps is None else
+                               "the episode has ended (every agent is done): call reset() before stepping again")
         self._command(actions, live)
         total, result, crashed, pos = self._fly(live)
         all_rewards = total.tolist()
@@ -307,6 +318,7 @@ class PursuitEvasionEnv(ParallelEnv):
     def render(self):
         """"rgb_array": the frame (H, W, 3) uint8 through ``camera``; "human": waits until the wall clock has
         caught up with the simulated time, so that the GUI shows the episode at real speed (returns None)."""
+        self._require_open()
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
@@ -322,6 +334,11 @@ class PursuitEvasionEnv(ParallelEnv):
 
     def close(self):
         self.sim.close()
+        self._closed = True
+
+    def _require_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("the env is closed: make a new one")
 
     # ------------------------------------------------------------------ helpers
     def _command(self, actions, live):
@@ -329,27 +346,41 @@ class PursuitEvasionEnv(ParallelEnv):
         (the others' rows zero)."""
         if type(actions) is not dict and not isinstance(actions, Mapping):
             raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
-        if not live:  # a finished episode stepped on: the drones get no command
-            self._cmd.fill(0.0)
-            return
+        if len(actions) != len(live):
+            self._check_agents(actions, live)
         try:
-            stacked = np.array([actions[a] for a in live], dtype=float)
+            stacked = np.array([actions[a] for a in live])  # their own dtype: complex or object is refused below
         except KeyError:
             raise ValueError(f"step needs an action for every live agent; missing "
                              f"{[a for a in live if a not in actions]}") from None
         except (TypeError, ValueError):
             stacked = None
-        if stacked is None or stacked.shape != (len(live), self.config.action_dim):
+        if stacked is None or stacked.dtype.kind not in "fiu" or stacked.shape != (len(live), self.config.action_dim):
             for a in live:  # some action is malformed: name it
                 self._checked_action(a, actions[a])
+            stacked = np.array([actions[a] for a in live], dtype=float)  # each is fine: mixed kinds, say
         if len(live) == self.config.n_drones:
-            _clip_and_scale(stacked, self._scale, self._cmd_actions)
+            finite = _clip_and_scale(stacked, self._scale, self._cmd_actions)
         else:
-            _clip_and_scale_rows(stacked, self._scale, self._live_rows, self._cmd_actions)
+            finite = _clip_and_scale_rows(stacked, self._scale, self._live_rows, self._cmd_actions)
+        if not finite:
+            bad = [a for a, row in zip(live, stacked) if not np.isfinite(row).all()]
+            raise ValueError(f"actions must be finite numbers (clipped to [-1, 1]); NaN or inf in the action of "
+                             f"{bad}")
+
+    def _check_agents(self, actions, live) -> None:
+        """ValueError naming the agents missing from ``actions`` or not in the game."""
+        missing = [a for a in live if a not in actions]
+        if missing:
+            raise ValueError(f"step needs an action for every live agent; missing {missing}")
+        extra = sorted(str(a) for a in actions if a not in live)
+        raise ValueError(f"actions for agents that are not in the game: {extra}; the live agents are {live}")
 
     def _checked_action(self, agent, action) -> None:
         try:
-            action = np.asarray(action, dtype=float)
+            action = np.asarray(action)
+            if action.dtype.kind not in "fiu":
+                raise TypeError
         except (TypeError, ValueError):
             raise ValueError(f"action of {agent} must be {self.config.action_dim} numbers in [-1, 1], "
                              f"got {action!r}") from None
@@ -383,23 +414,29 @@ class PursuitEvasionEnv(ParallelEnv):
 
 @numba.njit(cache=True)
 def _clip_and_scale(actions, scale, out):
-    """out = clip(actions, -1, 1) * scale, elementwise, in one compiled call (NaN stays NaN, for the Simulator to
-    refuse)."""
+    """out = clip(actions, -1, 1) * scale, elementwise, in one compiled call; False if any action is NaN or
+    infinite (which clipping would hide)."""
+    finite = True
     for i in range(actions.shape[0]):
         for j in range(actions.shape[1]):
             a = actions[i, j]
+            finite = finite and math.isfinite(a)
             out[i, j] = (-1.0 if a < -1.0 else (1.0 if a > 1.0 else a)) * scale[i, j]
+    return finite
 
 
 @numba.njit(cache=True)
 def _clip_and_scale_rows(actions, scale, rows, out):
     """`_clip_and_scale` for some drones only: row k of ``actions`` is drone ``rows[k]``; the others get 0."""
     out[:] = 0.0
+    finite = True
     for k in range(rows.shape[0]):
         i = rows[k]
         for j in range(actions.shape[1]):
             a = actions[k, j]
+            finite = finite and math.isfinite(a)
             out[i, j] = (-1.0 if a < -1.0 else (1.0 if a > 1.0 else a)) * scale[i, j]
+    return finite
 
 
 def _observation_spaces(cfg, widths) -> list:

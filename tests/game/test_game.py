@@ -229,7 +229,10 @@ def test_bad_actions_name_the_agent_and_change_nothing(make_game):
         ({"runner": np.zeros(4), "chaser_0": np.zeros(4)}, ValueError, r"missing \['chaser_1'\]"),
         (dict(good, chaser_0=np.zeros(3)), ValueError, r"chaser_0 must have shape \(4,\)"),
         (dict(good, runner=["fast", 0, 0, 0]), ValueError, "runner must be 4 numbers"),
-        (dict(good, chaser_1=np.array([np.nan, 0, 0, 0])), ValueError, r"NaN in the action of \['chaser_1'\]"),
+        (dict(good, chaser_1=np.array([np.nan, 0, 0, 0])), ValueError, r"NaN or inf in the action of \['chaser_1'\]"),
+        (dict(good, runner=np.array([np.inf, 0, 0, 0])), ValueError, r"NaN or inf in the action of \['runner'\]"),
+        (dict(good, chaser_9=np.zeros(4)), ValueError, r"not in the game: \['chaser_9'\]"),
+        (dict(good, runner=np.array([0.5j, 0, 0, 0])), ValueError, "runner must be 4 numbers"),
         ([np.zeros(4)] * 3, TypeError, "actions must be a dict"),
     ):
         with pytest.raises(error, match=match):
@@ -237,6 +240,25 @@ def test_bad_actions_name_the_agent_and_change_nothing(make_game):
         assert env.sim.state.t == 0.0 and env.agents == env.possible_agents
     _, rewards, _, _, _ = env.step(dict(good, runner=np.array([5.0, 0, 0, 0])))  # out of range: clipped
     assert env.sim.state.t == pytest.approx(1 / 48) and set(rewards) == set(env.possible_agents)
+
+
+def test_stepping_outside_an_episode_and_after_close_is_refused(make_game):
+    env = make_game(n_chasers=0, max_steps=2)
+    with pytest.raises(RuntimeError, match=r"call reset\(\) first"):
+        env.step({"runner": np.zeros(4)})
+    with pytest.raises(ValueError, match="seed must be an integer >= 0, got -1"):
+        env.reset(seed=-1)
+    env.reset(seed=0)
+    for _ in range(2):
+        env.step({"runner": np.zeros(4)})
+    t = env.sim.state.t
+    with pytest.raises(RuntimeError, match="the episode has ended"):
+        env.step({})
+    assert env.sim.state.t == t  # nothing was flown
+    env.close()
+    for call in (lambda: env.step({"runner": np.zeros(4)}), lambda: env.reset(seed=1), env.render):
+        with pytest.raises(RuntimeError, match="the env is closed"):
+            call()
 
 
 def test_yaw_frames_need_the_yaws():
