@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 
 from pb_pursuit.common.atomic_write import write_text
+from pb_pursuit.common.yaml_files import read_yaml
 
 AXES = ("forward", "left", "up", "yaw_rate")
 UNITS = {"forward": "m/s", "left": "m/s", "up": "m/s", "yaw_rate": "rad/s"}
@@ -84,9 +85,7 @@ def read_calibration(path: str | os.PathLike) -> Calibration:
     A YAML without ``urdf`` (written before it was recorded) was laid on the shipped URDF; a relative ``urdf``
     is taken from the YAML's folder."""
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"calibration file {path} does not exist")
-    data = yaml.safe_load(path.read_text())
+    data = read_yaml(path, "calibration")
     if not isinstance(data, dict):
         raise ValueError(f"{path}: a calibration YAML is a mapping with keys {sorted(_TOP_KEYS)}")
     _check_keys(data, _TOP_KEYS, _REQUIRED_KEYS, str(path))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
+from pb_pursuit.common.yaml_files import excerpt, read_yaml
 
 
 def resolve_settings(spec, presets: dict, section: str, what: str) -> dict:
@@ -19,11 +19,9 @@ def resolve_settings(spec, presets: dict, section: str, what: str) -> dict:
         path = Path(spec)
         if path.suffix not in (".yaml", ".yml"):
             raise ValueError(f"{what} must be one of the presets {sorted(presets)}, a dict or a YAML path, "
-                             f"got {spec!r}")
-        if not path.is_file():
-            raise ValueError(f"{what} file {path} does not exist")
-        loaded = yaml.safe_load(path.read_text()) or {}
+                             f"got {excerpt(spec)}")
+        loaded = read_yaml(path, what)
         spec = loaded.get(section, loaded) if isinstance(loaded, dict) else loaded
     if not isinstance(spec, dict):
-        raise ValueError(f"{what} must be a preset name, a dict or a YAML path, got {spec!r}")
+        raise ValueError(f"{what} must be a preset name, a dict or a YAML path, got {excerpt(spec)}")
     return dict(spec)
