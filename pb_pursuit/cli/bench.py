@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pb_pursuit.cli.output import add_json_option, console, fail, progress, write_result
+from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, progress, write_result
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.common.assets import find_shared
 from pb_pursuit.common.checks import check_count
@@ -200,6 +200,7 @@ def register(sub) -> None:
 def run(args) -> int:
     with progress("floor vs simulator, then whole episodes", args.repeats + 1) as advance:
         try:
+            check_outputs(args)
             result = run_bench(drones=args.drones, physics=args.physics, steps=args.steps, repeats=args.repeats,
                                episodes=args.episodes, floor_script=args.floor, progress=advance)
         except (FileNotFoundError, ValueError) as exc:

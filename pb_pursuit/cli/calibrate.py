@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pb_pursuit.cli.output import add_json_option, console, fail, progress, write_result
+from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, progress, write_result
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.core.calibration import UNITS, write_calibration
 
@@ -35,6 +35,7 @@ def run(args) -> int:
     out = Path(args.out)
     name = Path(args.log).name
     try:
+        check_outputs(args, {"the calibration": out / "tello.yaml", "the plot": out / "tello.png"}, (args.log,))
         flight = read_log(args.log)
         with progress(f"fitting {name}, then replaying it in the simulator", 1 + REPLAY_ITERATIONS) as advance:
             calibration = calibrate(flight, drone=args.drone, urdf=args.urdf, log_name=name,

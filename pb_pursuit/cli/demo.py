@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from rich.markup import escape
 
-from pb_pursuit.cli.output import add_json_option, console, progress, write_result
+from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, progress, write_result
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.common.atomic_write import save_figure
 from pb_pursuit.common.vocabulary import PHYSICS
@@ -90,6 +90,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    try:
+        check_outputs(args, {"the plot": Path(args.out) / "trajectories.png"})
+    except ValueError as exc:
+        return fail(exc)
     with progress("flying three Tellos", len(MANOEUVRE)) as advance:
         flight = fly(physics=args.physics, progress=advance)
     rows = summary_rows(flight)

@@ -36,19 +36,30 @@ def write_result(args, data) -> None:
         write_json(args.json, data)
 
 
-def check_outputs(args) -> None:
-    """ValueError before any work when ``--json`` cannot be written: a folder, or a path under a regular file."""
-    path = getattr(args, "json", None)
-    if not path:
-        return
-    path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"--json {path} is a folder; give the path of a file")
-    for parent in path.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise ValueError(f"--json {path}: {parent} is a file, not a folder")
-            break
+def check_outputs(args, outputs: dict | None = None, inputs: tuple = ()) -> None:
+    """ValueError before any work unless every file the command will write can be written without harm:
+    ``--json`` and ``outputs`` ({what: path}) must not be folders, lie under a regular file, repeat one another
+    or be one of the ``inputs`` the command reads."""
+    files = dict(outputs or {})
+    if getattr(args, "json", None):
+        files["--json"] = args.json
+    written = {}
+    read = {Path(path).resolve(): path for path in inputs}
+    for what, path in files.items():
+        path = Path(path)
+        if path.is_dir():
+            raise ValueError(f"{what} {path} is a folder; give the path of a file")
+        for parent in path.parents:
+            if parent.exists():
+                if not parent.is_dir():
+                    raise ValueError(f"{what} {path}: {parent} is a file, not a folder")
+                break
+        resolved = path.resolve()
+        if resolved in read:
+            raise ValueError(f"{what} {path} is the input {read[resolved]}: it would be overwritten")
+        if resolved in written:
+            raise ValueError(f"{what} {path} is also {written[resolved]}: one would overwrite the other")
+        written[resolved] = what
 
 
 def add_json_option(parser, what: str) -> None:

@@ -13,7 +13,7 @@ from collections import Counter
 import gymnasium as gym
 import numpy as np
 
-from pb_pursuit.cli.output import add_json_option, console, progress, write_result
+from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, progress, write_result
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.common.checks import check_choice, check_count
 from pb_pursuit.policies import StraightRunner, load
@@ -125,8 +125,12 @@ def register(sub) -> None:
 
 def run(args) -> int:
     description = f"released {args.role}, {len(args.axes)} axis conventions"
-    with progress(description, len(args.axes) * args.episodes) as advance:
-        rows = sweep(args.role, axes=args.axes, episodes=args.episodes, seed=args.seed, progress=advance)
+    try:
+        check_outputs(args)
+        with progress(description, len(args.axes) * args.episodes) as advance:
+            rows = sweep(args.role, axes=args.axes, episodes=args.episodes, seed=args.seed, progress=advance)
+    except (ValueError, FileNotFoundError) as exc:
+        return fail(exc)
     table_rows = [{**{k: v for k, v in r.items() if k != "outcomes"},
                    "outcomes": ", ".join(f"{o} {n}" for o, n in Counter(r["outcomes"]).most_common())} for r in rows]
     console.print(results_table(f"Released {args.role}: {args.episodes} episodes per axis convention, "
