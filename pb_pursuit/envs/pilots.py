@@ -11,6 +11,7 @@ own generator, so that several pilots can share one policy object and still be s
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 
@@ -20,7 +21,10 @@ from pb_pursuit import game, policies
 def resolve_policy(spec, config, role: str):
     """The policy ``spec`` names for ``role`` in a game of ``config`` (`pb_pursuit.policies.load`, with that
     game's chaser count, action width and the role's vmax), or ``spec`` itself if it is already a policy."""
-    if not isinstance(spec, str):
+    if not isinstance(spec, (str, os.PathLike)):
+        if not callable(getattr(spec, "act", None)):
+            raise TypeError(f"a {role} policy must be a name or path for pb_pursuit.policies.load, or an object "
+                            f"with act(obs_batch); got {spec!r}")
         return spec
     vmax = float(config.speed_limits[0]) if role == "runner" else config.vmax
     return policies.load(spec, role=role, n_chasers=config.n_chasers, act_dim=config.action_dim, vmax=vmax)

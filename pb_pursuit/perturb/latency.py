@@ -31,6 +31,7 @@ from pb_pursuit.perturb.settings import resolve_settings
 # a few percent of datagrams lost; motion capture (VRPN/NatNet over Ethernet) about 10 ms. `pb-pursuit
 # calibrate` measures the dead time of a real drone; `Latency.from_spec({"preset": "tello", "calibration":
 # "tello.yaml"})` puts it in place of the assumed action_delay.
+MAX_DELAY = 10.0  # s: far beyond any network or mocap, and a bounded buffer of steps to keep
 PRESETS = {
     "none": {},
     "tello": {"action_delay": 0.06, "action_jitter": 0.03, "obs_delay": 0.01, "drop_prob": 0.03,
@@ -53,6 +54,10 @@ class Latency:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"latency {name} must be a finite number >= 0, got {value!r}")
+        for name in ("action_delay", "obs_delay"):
+            if getattr(self, name) > MAX_DELAY:
+                raise ValueError(f"latency {name} must be at most {MAX_DELAY} s (a delay buffer holds every step "
+                                 f"of it), got {getattr(self, name)!r}")
         if self.action_jitter > self.action_delay:
             raise ValueError(f"latency action_jitter ({self.action_jitter}) must not exceed action_delay "
                              f"({self.action_delay}): a command cannot arrive before it is sent")

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pb_pursuit.common.vocabulary import frame_width
+
 
 class Policy:
     """Base: ``act`` maps (batch, obs_dim) observations to (batch, act_dim) actions in [-1, 1]."""
@@ -22,8 +24,24 @@ class Policy:
     def __repr__(self):
         return f"{type(self).__name__}(role={self.role!r}, n_chasers={self.n_chasers}, act_dim={self.act_dim})"
 
-    def act(self, obs_batch) -> np.ndarray:
+    @property
+    def obs_dim(self) -> int:
+        """The width of the observations this policy reads (its role's, with its chaser count)."""
+        return frame_width(self.role, self.n_chasers, self.velocities)
+
+    def observations(self, obs_batch) -> np.ndarray:
+        """``obs_batch`` as a (batch, obs_dim) float array; ValueError for another width or a non-finite
+        value (a drone must never be sent NaN)."""
         obs = np.atleast_2d(np.asarray(obs_batch, dtype=float))
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"{self!r} reads observations of shape (batch, {self.obs_dim}), got "
+                             f"{np.shape(obs_batch)}")
+        if not np.isfinite(obs).all():
+            raise ValueError(f"{self!r} was given non-finite observations (NaN or inf)")
+        return obs
+
+    def act(self, obs_batch) -> np.ndarray:
+        obs = self.observations(obs_batch)
         velocity = np.clip(self.velocity(obs) / self.vmax, -1.0, 1.0)
         return np.concatenate([velocity, np.zeros((len(obs), self.act_dim - 3))], axis=1).astype(np.float32)
 
@@ -36,7 +54,7 @@ class RandomPolicy(Policy):
     so its frame does not matter)."""
 
     def act(self, obs_batch):
-        n = len(np.atleast_2d(obs_batch))
+        n = len(self.observations(obs_batch))
         return self.rng.uniform(-1.0, 1.0, size=(n, self.act_dim)).astype(np.float32)
 
 

@@ -61,6 +61,19 @@ def test_a_policy_made_for_another_game_is_refused_naming_both_sides():
         ChaserVecEnv(n_arenas=1, runner_policy=load("straight", role="runner", act_dim=3))
 
 
+@pytest.mark.parametrize("spec", [7, None, object()])
+def test_a_chaser_policy_that_is_neither_a_spec_nor_a_policy_is_refused_when_the_env_is_made(spec):
+    with pytest.raises(TypeError, match="must be a name or path"):
+        gym.make("pb_pursuit/Runner-v0", chaser_policy=spec)
+
+
+def test_a_chaser_policy_path_is_loaded_when_the_env_is_made(tmp_path):
+    from pathlib import Path
+
+    with pytest.raises(FileNotFoundError, match="nope.onnx does not exist"):
+        gym.make("pb_pursuit/Runner-v0", chaser_policy=Path(tmp_path / "nope.onnx"))
+
+
 def test_a_world_frame_policy_cannot_fly_where_the_heading_is_hidden():
     class WorldFrameChaser:
         role, n_chasers, act_dim, frame, velocities, history = "chaser", 2, 4, "world", False, 1

@@ -104,3 +104,10 @@ def test_with_every_command_lost_the_drone_hovers(make_sim):
         sim.step([[1.0, -1.0, 0.5, 1.0]])
     assert np.linalg.norm(sim.state.pos[0] - [0.0, 0.0, 1.0]) < 0.02
     assert abs(sim.state.rpy[0, 2]) < 0.01
+
+
+@pytest.mark.parametrize("name", ["action_delay", "obs_delay"])
+def test_delays_beyond_ten_seconds_are_refused(name):
+    with pytest.raises(ValueError, match=f"latency {name} must be at most 10.0 s"):
+        Latency.from_spec({name: 10_000.0})
+    assert getattr(Latency.from_spec({name: 10.0}), name) == 10.0
