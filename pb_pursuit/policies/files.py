@@ -175,6 +175,8 @@ class FilePolicy:
         if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
             raise ValueError(f"obs_batch must have shape (batch, {self.obs_dim}) for {self.path.name}, "
                              f"got {np.shape(obs_batch)}")
+        if not np.isfinite(obs).all():
+            raise ValueError(f"{self.path.name} was given non-finite observations (NaN or inf)")
         return obs
 
     def __repr__(self):

@@ -179,6 +179,8 @@ class ReleasedPolicy:
         if obs.ndim != 2 or obs.shape[1] != width:
             raise ValueError(f"obs_batch must have shape (batch, {width}): the {self.role} observation of a game "
                              f"with 2 chasers, velocities=False, history=1; got {np.shape(obs_batch)}")
+        if not np.isfinite(obs).all():
+            raise ValueError(f"{self.path.name} was given non-finite observations (NaN or inf)")
         released = obs @ self._obs_map
         if self.role == "chaser":
             released = np.concatenate([released, np.linalg.norm(obs[:, :3], axis=1, keepdims=True)], axis=1)

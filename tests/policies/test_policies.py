@@ -59,6 +59,9 @@ def test_sb3_zip_and_its_onnx_export_give_the_same_actions(trained):
     assert from_onnx.frame == from_zip.frame == "yaw"
     assert policies.load(trained["zip"], role="runner", n_chasers=0, frame="world").frame == "world"
     assert from_onnx.act(obs[0]).shape == (1, 4)
+    for policy in (from_zip, from_onnx):  # a drone must never be sent an action computed from NaN
+        with pytest.raises(ValueError, match="non-finite observations"):
+            policy.act(np.full_like(obs[:1], np.nan))
 
 
 def test_onnx_metadata_round_trip_keeps_foreign_keys(trained):
