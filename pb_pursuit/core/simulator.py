@@ -169,9 +169,11 @@ class Simulator:
         positions = check_array("positions", positions, (n, 3))
         yaws = np.zeros(n) if yaws is None else check_array("yaws", yaws, (n,))
         velocities = np.zeros((n, 3)) if velocities is None else check_array("velocities", velocities, (n, 3))
-        if not self.arena.contains(positions):
-            raise ValueError(f"positions must lie inside the room {self.arena.bounds().tolist()}, got "
-                             f"{positions.tolist()}")
+        clear = self._clearance(yaws)
+        if not self.arena.contains(positions, margin=clear):
+            raise ValueError(f"positions must keep every drone's collider inside the room "
+                             f"{self.arena.bounds().tolist()} (each centre at least {clear.round(3).tolist()} m from "
+                             f"the walls, floor and ceiling at its heading), got {positions.tolist()}")
         if target is not None:
             target = check_array("target", target, (3,))
             if not self.arena.contains(target, margin=self.arena.target_half_extent):
@@ -197,6 +199,13 @@ class Simulator:
         self._contacts = set()
         self._read_states()
         return self.state
+
+    def _clearance(self, yaws) -> np.ndarray:
+        """(n, 3) how far each drone's centre must stay from the room's surfaces for its level box collider,
+        turned to ``yaws``, to lie inside the room."""
+        hx, hy, hz = np.array([prm.collider_half_extents for prm in self.params], dtype=float).T
+        c, s = np.abs(np.cos(yaws)), np.abs(np.sin(yaws))
+        return np.column_stack([hx * c + hy * s, hx * s + hy * c, hz])
 
     def set_params(self, params) -> None:
         """Give the drones new parameters: one TelloParams for all or a list with one per drone (a domain

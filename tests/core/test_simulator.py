@@ -204,7 +204,7 @@ def test_bad_shapes_and_ranges_raise(make_sim, tello):
         sim.step_rpm(np.full((2, 4), -1.0))
     with pytest.raises(ValueError, match="rpm must lie in"):
         sim.step_rpm(np.full((2, 4), tello.max_rpm + 1))
-    with pytest.raises(ValueError, match="positions must lie inside"):
+    with pytest.raises(ValueError, match="collider inside the room"):
         sim.reset([[0, 0, 1], [9, 0, 1]])
     with pytest.raises(ValueError, match="yaws"):
         sim.reset([[0, 0, 1], [1, 0, 1]], yaws=[0.0])
@@ -226,3 +226,15 @@ def test_bad_construction_raises(kwargs, match):
 
     with pytest.raises(ValueError, match=match):
         Simulator(**kwargs)
+
+
+def test_a_drone_cannot_be_reset_with_its_collider_in_the_floor_or_a_wall(make_sim, tello):
+    sim = make_sim(1)
+    half_x, _, half_z = tello.collider_half_extents
+    with pytest.raises(ValueError, match="collider inside the room"):
+        sim.reset([[0.0, 0.0, half_z / 2]])  # half in the floor
+    near_wall = 2.5 - half_x - 0.01
+    sim.reset([[near_wall, 0.0, 1.0]], yaws=[0.0])  # square to the wall, it fits
+    with pytest.raises(ValueError, match="collider inside the room"):
+        sim.reset([[near_wall, 0.0, 1.0]], yaws=[np.pi / 4])  # turned 45 degrees, a corner is in the wall
+    assert sim.state.pos[0] == pytest.approx([near_wall, 0.0, 1.0])  # the refused reset changed nothing
