@@ -48,7 +48,7 @@ class ArenaConfig:
         sx, sy, sz = self.size
         return np.array([[-sx / 2, -sy / 2, 0.0], [sx / 2, sy / 2, sz]])
 
-    def contains(self, points, margin=0.0) -> bool:
+    def contains(self, points, margin: float | np.ndarray = 0.0) -> bool:
         """Whether every point (..., 3) lies inside the room with ``margin`` metres to spare (a number, or
         per axis and point, broadcast against ``points``)."""
         lo, hi = self.bounds()
