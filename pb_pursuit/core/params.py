@@ -88,6 +88,10 @@ class TelloParams:
             raise ValueError(f"TelloParams.max_tilt must be in (0, pi/2) rad, got {self.max_tilt!r}")
         if len(self.motor_xy) != 4 or len(self.spin) != 4:
             raise ValueError("TelloParams needs exactly four motors (motor_xy and spin of length 4)")
+        if np.linalg.matrix_rank(self.mixer()) < 4:
+            raise ValueError(f"TelloParams: the motors at {self.motor_xy} with spins {self.spin} cannot produce every "
+                             f"thrust and torque (a singular mixer); place them around the centre of mass with "
+                             f"alternating spins")
         if self.thrust_to_weight <= 1:
             raise ValueError(f"TelloParams: thrust-to-weight {self.thrust_to_weight:.2f} cannot hover (needs > 1)")
 
@@ -95,7 +99,12 @@ class TelloParams:
     def from_urdf(cls, path: str | os.PathLike | None = None) -> TelloParams:
         """Read a Tello URDF (default: the shipped ``tello.urdf``); every value is looked up by name."""
         path = Path(path) if path is not None else urdf_path("tello.urdf")
-        root = ET.parse(path).getroot()
+        if not path.is_file():
+            raise ValueError(f"URDF {path} does not exist")
+        try:
+            root = ET.parse(path).getroot()
+        except ET.ParseError as exc:
+            raise ValueError(f"{path} is not a URDF (not well-formed XML: {exc})") from None
         values = {}
         for param in root.iter("param"):
             values[param.get("name")] = param.get("value")

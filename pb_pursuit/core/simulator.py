@@ -155,8 +155,15 @@ class Simulator:
         return p.createMultiBody(0, shape, visual, self.arena.target_position, physicsClientId=c)
 
     def _default_positions(self):
-        return np.column_stack([np.linspace(-0.5, 0.5, self.n_drones) * (self.n_drones > 1),
-                                np.zeros(self.n_drones), np.ones(self.n_drones)])
+        """Where drones wait before the first reset, 1 m above the floor's centre: up to three on a line across
+        1 m, more on a square grid 0.5 m apart (colliders never overlap)."""
+        n = self.n_drones
+        if n <= 3:
+            return np.column_stack([np.linspace(-0.5, 0.5, n) * (n > 1), np.zeros(n), np.ones(n)])
+        columns = int(np.ceil(np.sqrt(n)))
+        row, column = np.divmod(np.arange(n), columns)
+        rows = int(np.ceil(n / columns))
+        return np.column_stack([(column - (columns - 1) / 2) * 0.5, (row - (rows - 1) / 2) * 0.5, np.ones(n)])
 
     # ---------------------------------------------------------------- episode control
     def reset(self, positions, yaws=None, velocities=None, target=None) -> SimState:

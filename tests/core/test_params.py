@@ -77,3 +77,14 @@ def test_mixer_inverts_and_row_layout(tello):
     inv = row[COLUMNS["mixer_inv0"]:COLUMNS["mixer_inv0"] + 16].reshape(4, 4)
     assert inv @ mixer == pytest.approx(np.eye(4), abs=1e-9)
     assert row[COLUMNS["kf"]] == tello.kf and row[COLUMNS["vmax"]] == tello.vmax
+
+
+def test_a_singular_motor_layout_and_a_non_xml_urdf_are_refused(tello, tmp_path):
+    with pytest.raises(ValueError, match="singular mixer"):
+        tello.replace(motor_xy=((0.04, 0.04), (0.04, 0.04), (-0.04, -0.04), (-0.04, -0.04)))
+    bad = tmp_path / "tello.urdf"
+    bad.write_text("not <xml")
+    with pytest.raises(ValueError, match="is not a URDF"):
+        TelloParams.from_urdf(bad)
+    with pytest.raises(ValueError, match="does not exist"):
+        TelloParams.from_urdf(tmp_path / "missing.urdf")

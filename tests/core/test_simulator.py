@@ -238,3 +238,13 @@ def test_a_drone_cannot_be_reset_with_its_collider_in_the_floor_or_a_wall(make_s
     with pytest.raises(ValueError, match="collider inside the room"):
         sim.reset([[near_wall, 0.0, 1.0]], yaws=[np.pi / 4])  # turned 45 degrees, a corner is in the wall
     assert sim.state.pos[0] == pytest.approx([near_wall, 0.0, 1.0])  # the refused reset changed nothing
+
+
+@pytest.mark.parametrize("n", [5, 9, 16])
+def test_default_placements_never_overlap(make_sim, n):
+    sim = make_sim(n)
+    pos = sim.state.pos
+    gaps = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + np.eye(n) * 9
+    assert gaps.min() >= 0.5 - 1e-9
+    sim.step(np.zeros((n, 4)))
+    assert not [c for c in sim.contacts if isinstance(c[1], int)]
