@@ -58,3 +58,15 @@ def check_array(name: str, value, shape: tuple) -> np.ndarray:
     if not math.isfinite(arr.sum()) and not np.all(np.isfinite(arr)):  # a finite sum is the common, cheap case
         raise ValueError(f"{name} must be finite (no NaN or inf), got {arr.tolist()}")
     return arr
+
+
+def check_observations(who: str, obs_batch, width: int, dtype: type = float, note: str = "") -> np.ndarray:
+    """``obs_batch`` as a (batch, width) array of ``dtype`` for the policy ``who`` (a single observation is a
+    batch of one); ValueError for another shape (``note`` says why that width) or a non-finite value: a drone
+    must never be sent an action computed from NaN."""
+    obs = np.atleast_2d(np.asarray(obs_batch, dtype=dtype))
+    if obs.ndim != 2 or obs.shape[1] != width:
+        raise ValueError(f"obs_batch must have shape (batch, {width}) for {who}{note}, got {np.shape(obs_batch)}")
+    if not np.isfinite(obs).all():
+        raise ValueError(f"{who} was given non-finite observations (NaN or inf)")
+    return obs

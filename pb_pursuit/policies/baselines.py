@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pb_pursuit.common.checks import check_observations
 from pb_pursuit.common.vocabulary import frame_width
 
 
@@ -32,13 +33,7 @@ class Policy:
     def observations(self, obs_batch) -> np.ndarray:
         """``obs_batch`` as a (batch, obs_dim) float array; ValueError for another width or a non-finite
         value (a drone must never be sent NaN)."""
-        obs = np.atleast_2d(np.asarray(obs_batch, dtype=float))
-        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
-            raise ValueError(f"{self!r} reads observations of shape (batch, {self.obs_dim}), got "
-                             f"{np.shape(obs_batch)}")
-        if not np.isfinite(obs).all():
-            raise ValueError(f"{self!r} was given non-finite observations (NaN or inf)")
-        return obs
+        return check_observations(repr(self), obs_batch, self.obs_dim)
 
     def act(self, obs_batch) -> np.ndarray:
         obs = self.observations(obs_batch)

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from pb_pursuit.common.atomic_write import atomic_path
-from pb_pursuit.common.checks import check_choice, check_count, check_switch, is_count
+from pb_pursuit.common.checks import check_choice, check_count, check_observations, check_switch, is_count
 from pb_pursuit.common.vocabulary import ACT_DIMS, FRAMES, ROLES, observation_width
 
 METADATA_PREFIX = "pb_pursuit."
@@ -171,13 +171,7 @@ class FilePolicy:
         self.obs_dim = contract["obs_dim"]
 
     def _observations(self, obs_batch) -> np.ndarray:
-        obs = np.atleast_2d(np.asarray(obs_batch, dtype=np.float32))
-        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
-            raise ValueError(f"obs_batch must have shape (batch, {self.obs_dim}) for {self.path.name}, "
-                             f"got {np.shape(obs_batch)}")
-        if not np.isfinite(obs).all():
-            raise ValueError(f"{self.path.name} was given non-finite observations (NaN or inf)")
-        return obs
+        return check_observations(self.path.name, obs_batch, self.obs_dim, dtype=np.float32)
 
     def __repr__(self):
         return (f"{type(self).__name__}({str(self.path)!r}, role={self.role!r}, n_chasers={self.n_chasers}, "

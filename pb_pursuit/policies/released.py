@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from pb_pursuit.common.assets import find_shared
-from pb_pursuit.common.checks import check_choice
+from pb_pursuit.common.checks import check_choice, check_observations
 from pb_pursuit.common.vocabulary import ACT_DIMS, ROLES
 from pb_pursuit.policies.files import onnx_session
 
@@ -174,13 +174,9 @@ class ReleasedPolicy:
 
     def released_observations(self, obs_batch) -> np.ndarray:
         """The game's observations (batch, 9 runner | 6 chaser), yaw frame, as the released ``obs_0``."""
-        obs = np.atleast_2d(np.asarray(obs_batch, dtype=float))
-        width = self._obs_map.shape[0]
-        if obs.ndim != 2 or obs.shape[1] != width:
-            raise ValueError(f"obs_batch must have shape (batch, {width}): the {self.role} observation of a game "
-                             f"with 2 chasers, velocities=False, history=1; got {np.shape(obs_batch)}")
-        if not np.isfinite(obs).all():
-            raise ValueError(f"{self.path.name} was given non-finite observations (NaN or inf)")
+        obs = check_observations(self.path.name, obs_batch, self._obs_map.shape[0],
+                                 note=f" (the {self.role} observation of a game with 2 chasers, velocities=False, "
+                                      f"history=1)")
         released = obs @ self._obs_map
         if self.role == "chaser":
             released = np.concatenate([released, np.linalg.norm(obs[:, :3], axis=1, keepdims=True)], axis=1)
