@@ -251,8 +251,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self._steps = 0
         self._wall_start = None
         self._state = None
-        if self.perturbations.gusty or self.perturbations.keeps_history:
-            self.perturbations.started(self.sim, self.state)
+        self.perturbations.started(self.sim)
         pos = self.sim.positions
         self._history.start(self._frames())
         return self._observations(self.agents), self._infos(pos, self.agents)
@@ -359,10 +358,7 @@ class PursuitEvasionEnv(ParallelEnv):
             for a in live:  # some action is malformed: name it
                 self._checked_action(a, actions[a])
             stacked = np.array([actions[a] for a in live], dtype=float)  # each is fine: mixed kinds, say
-        if len(live) == self.config.n_drones:
-            finite = _clip_and_scale(stacked, self._scale, self._cmd_actions)
-        else:
-            finite = _clip_and_scale_rows(stacked, self._scale, self._live_rows, self._cmd_actions)
+        finite = _clip_and_scale(stacked, self._scale, self._live_rows, self._cmd_actions)
         if not finite:
             bad = [a for a, row in zip(live, stacked) if not np.isfinite(row).all()]
             raise ValueError(f"actions must be finite numbers (clipped to [-1, 1]); NaN or inf in the action of "
@@ -413,21 +409,9 @@ class PursuitEvasionEnv(ParallelEnv):
 
 
 @numba.njit(cache=True)
-def _clip_and_scale(actions, scale, out):
-    """out = clip(actions, -1, 1) * scale, elementwise, in one compiled call; False if any action is NaN or
-    infinite (which clipping would hide)."""
-    finite = True
-    for i in range(actions.shape[0]):
-        for j in range(actions.shape[1]):
-            a = actions[i, j]
-            finite = finite and math.isfinite(a)
-            out[i, j] = (-1.0 if a < -1.0 else (1.0 if a > 1.0 else a)) * scale[i, j]
-    return finite
-
-
-@numba.njit(cache=True)
-def _clip_and_scale_rows(actions, scale, rows, out):
-    """`_clip_and_scale` for some drones only: row k of ``actions`` is drone ``rows[k]``; the others get 0."""
+def _clip_and_scale(actions, scale, rows, out):
+    """out[rows[k]] = clip(actions[k], -1, 1) * scale[rows[k]], the other rows 0, in one compiled call; False if
+    any action is NaN or infinite (which clipping would hide)."""
     out[:] = 0.0
     finite = True
     for k in range(rows.shape[0]):

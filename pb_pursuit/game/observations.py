@@ -7,7 +7,7 @@ import math
 import numba
 import numpy as np
 
-from pb_pursuit.core.kernel import POS, QUAT, VEL
+from pb_pursuit.core.kernel import POS, VEL, yaw_readout
 from pb_pursuit.game.config import GameConfig
 
 
@@ -83,9 +83,8 @@ def _write_frames_from_rows(head, tail, rows, target, rotate, out):
         for a in range(3):
             pos[i, a] = rows[i, POS + a]
             vel[i, a] = rows[i, VEL + a]
-        if rotate:
-            x, y, z, w = rows[i, QUAT], rows[i, QUAT + 1], rows[i, QUAT + 2], rows[i, QUAT + 3]
-            yaws[i] = math.atan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
+    if rotate:
+        yaw_readout(rows, yaws)
     _write_frames(head, tail, pos, vel, target, yaws, rotate, out)
 
 

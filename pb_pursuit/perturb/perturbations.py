@@ -66,11 +66,13 @@ class Perturbations:
         self._gust = self.rng.normal(size=self._gust.shape) * self._gust_std[:, None] if self.gusty \
             else np.zeros_like(self._gust)
 
-    def started(self, sim, state) -> None:
-        """The episode's first state: the first gust force goes on, the observation history starts."""
+    def started(self, sim) -> None:
+        """The episode has started in ``sim``: the first gust force goes on, the observation history starts
+        from its state (read only then: building the state is not free)."""
         if self.gusty:
             sim.set_disturbance(self._gust)
         if self.keeps_history:
+            state = sim.state
             self._stale.reset(state.t, state.pos, state.vel, state.rpy[:, 2])
 
     def advance_gusts(self, sim) -> None:
