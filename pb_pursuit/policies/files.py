@@ -30,7 +30,14 @@ from pathlib import Path
 import numpy as np
 
 from pb_pursuit.common.atomic_write import atomic_path
-from pb_pursuit.common.checks import check_choice, check_count, check_observations, check_switch, is_count
+from pb_pursuit.common.checks import (
+    check_array,
+    check_choice,
+    check_count,
+    check_observations,
+    check_switch,
+    is_count,
+)
 from pb_pursuit.common.vocabulary import ACT_DIMS, FRAMES, ROLES, observation_width
 
 METADATA_PREFIX = "pb_pursuit."
@@ -100,12 +107,14 @@ def save_onnx(model, path) -> Path:
 
 
 def export_sb3(model, path, role: str, n_chasers: int, frame: str, velocities: bool = False, history: int = 1,
-               opset: int = 17) -> Path:
+               opset: int = 17, normalization: dict | None = None) -> Path:
     """Export a stable-baselines3 model's deterministic action (before clipping) to ONNX with its contract.
 
     Input "obs" (batch, obs_dim), output "actions" (batch, act_dim); `OnnxPolicy` clips to [-1, 1] as SB3's
     ``predict`` does. ``frame``, ``velocities`` and ``history`` are the observation options the model was
-    trained with (SB3 does not record them).
+    trained with (SB3 does not record them). ``normalization`` puts SB3's VecNormalize observation scaling
+    inside the graph: a dict with ``mean`` and ``var`` (obs_dim,), ``epsilon`` and ``clip`` (VecNormalize's
+    ``obs_rms.mean``, ``obs_rms.var``, ``epsilon``, ``clip_obs``), so that the file takes raw observations.
     """
     import onnx
     import torch
@@ -123,7 +132,8 @@ def export_sb3(model, path, role: str, n_chasers: int, frame: str, velocities: b
     # TorchScript exporter handles these MLPs exactly and only warns that it is legacy
     with torch.no_grad(), warnings.catch_warnings():
         warnings.filterwarnings("ignore", category=DeprecationWarning)
-        torch.onnx.export(_deterministic_actor(policy), (torch.zeros(1, obs_dim, device=policy.device),),
+        torch.onnx.export(_deterministic_actor(policy, _normalizer(normalization, obs_dim)),
+                          (torch.zeros(1, obs_dim, device=policy.device),),
                           buffer,  # pyright: ignore[reportArgumentType]  (a file object is accepted)
                           dynamo=False, opset_version=opset, input_names=["obs"], output_names=["actions"],
                           dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}})
@@ -138,9 +148,23 @@ def _sb3_widths(observation_space, action_space) -> tuple[int, int]:
     return int(observation_space.shape[0]), int(action_space.shape[0])
 
 
-def _deterministic_actor(policy):
-    """A torch module computing ``policy``'s deterministic action, what torch.onnx.export traces:
-    ``_predict`` is the step every SB3 policy's ``predict`` runs between preprocessing and clipping."""
+def _normalizer(normalization: dict | None, obs_dim: int):
+    """VecNormalize's observation scaling, clip((obs - mean) / sqrt(var + epsilon), -clip, clip), as a function
+    of torch tensors (the identity without ``normalization``)."""
+    import torch
+
+    if normalization is None:
+        return lambda obs: obs
+    mean = torch.as_tensor(check_array("normalization mean", normalization["mean"], (obs_dim,)), dtype=torch.float32)
+    var = torch.as_tensor(check_array("normalization var", normalization["var"], (obs_dim,)), dtype=torch.float32)
+    epsilon, clip = float(normalization["epsilon"]), float(normalization["clip"])
+    scale = 1.0 / torch.sqrt(var + epsilon)
+    return lambda obs: torch.clamp((obs - mean) * scale, -clip, clip)
+
+
+def _deterministic_actor(policy, normalize):
+    """A torch module computing ``policy``'s deterministic action of ``normalize(obs)``, what torch.onnx.export
+    traces: ``_predict`` is the step every SB3 policy's ``predict`` runs between preprocessing and clipping."""
     import torch
 
     class DeterministicActor(torch.nn.Module):
@@ -149,7 +173,7 @@ def _deterministic_actor(policy):
             self.policy = policy
 
         def forward(self, obs):
-            return self.policy._predict(obs, deterministic=True)
+            return self.policy._predict(normalize(obs), deterministic=True)
 
     return DeterministicActor()
 

@@ -1,0 +1,72 @@
+"""`pb-pursuit train`: an AMS-PPO run from a recipe into a run directory, or the continuation of a stopped one;
+a progress bar per phase (steps, rate, time left), the phase table at the end, and the run's report."""
+from __future__ import annotations
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeRemainingColumn
+from rich.text import Text
+
+from pb_pursuit.cli.output import console, fail
+from pb_pursuit.cli.tables import results_table
+
+
+def register(sub) -> None:
+    parser = sub.add_parser("train", help="AMS-PPO training from a recipe (resumable): S0, then chasers and runner "
+                                          "in turn until their success rates meet")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--config", metavar="RECIPE", help="a shipped recipe (paper, quick, smoke, direct, "
+                                                           "ppo_vs_pid, cpc_tp) or a recipe YAML path")
+    source.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
+    parser.add_argument("--out", metavar="DIR", help="the new run directory (with --config; default runs/RECIPE)")
+    parser.add_argument("--workers", type=int, help="processes for the evaluations (default: every core)")
+    parser.set_defaults(func=run)
+
+
+class _RateColumn(ProgressColumn):
+    """Env steps per second of the phase."""
+
+    def render(self, task):
+        return Text("" if task.speed is None else f"{task.speed:,.0f} steps/s")
+
+
+class _PhaseBars:
+    """One bar per phase: the phase, steps done of its budget, env steps per second, time left."""
+
+    def __init__(self, bar: Progress):
+        self.bar, self.tasks = bar, {}
+
+    def __call__(self, phase: str, done: int, budget: int) -> None:
+        if phase not in self.tasks:
+            self.tasks[phase] = self.bar.add_task(phase, total=budget)
+        self.bar.update(self.tasks[phase], completed=min(done, budget))
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from pb_pursuit.training.recipe import load_recipe
+    from pb_pursuit.training.report import phase_rows, write_report
+    from pb_pursuit.training.schedule import train
+
+    try:
+        if args.resume is not None and args.out is not None:
+            raise ValueError("--out goes with --config; a resumed run continues in its own directory")
+        if args.workers is not None and args.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        out = args.out
+        if args.config is not None and out is None:
+            out = str(Path("runs") / load_recipe(args.config).name)
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), _RateColumn(),
+                      TimeRemainingColumn(), console=console, transient=True) as bar:
+            directory = train(args.config, out=out, resume=args.resume, progress=_PhaseBars(bar),
+                              workers=args.workers)
+    except KeyboardInterrupt:
+        where = args.resume or out
+        console.print(f"[yellow]stopped; continue with: pb-pursuit train --resume {where}[/yellow]")
+        return 130
+    except (ValueError, FileNotFoundError, RuntimeError) as exc:
+        return fail(exc)
+    paths = write_report(directory)
+    manifest = directory.manifest
+    console.print(results_table(f"{directory.recipe.name}: {manifest['stop']}", phase_rows(directory)))
+    console.print(f"run {directory.root}: runner.onnx, chaser.onnx, report {paths['report']}")
+    return 0

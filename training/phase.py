@@ -1,0 +1,183 @@
+"""One phase of the schedule: a team learns against a frozen opponent until the phase rule stops it, with
+checkpoints every ``checkpoint_steps`` from which a stopped phase continues.
+
+`Phase` says what to train; `train_phase` does it and returns the phase's record for the manifest (steps,
+episodes, wall time, rate, why it stopped). The learner's files land in the phase's directory
+(`pb_pursuit.training.run_dir`): the model, its observation statistics, its ONNX export and its episodes.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import time
+from pathlib import Path
+
+from stable_baselines3.common.callbacks import BaseCallback
+
+from pb_pursuit.common.atomic_write import atomic_path, write_json
+from pb_pursuit.policies.files import export_sb3
+from pb_pursuit.training import ppo, team_envs
+from pb_pursuit.training.recipe import Recipe
+from pb_pursuit.training.run_dir import (
+    RunDirectory,
+    load_statistics,
+    save_episodes,
+    save_statistics,
+)
+from pb_pursuit.training.stopping import plateaued
+
+log = logging.getLogger(__name__)
+MODEL, STATISTICS, PROGRESS, EPISODES = "model.zip", "normalization.npz", "progress.json", "episodes.npz"
+
+
+@dataclasses.dataclass(frozen=True)
+class Phase:
+    name: str  # "S0", "S1", ...
+    team: str  # "runner" or "chaser"
+    opponent: str | None  # the frozen other side's policy spec (None: the runner alone)
+    n_chasers: int
+    budget: int  # env steps at most
+    stop_rule: bool  # whether the plateau rule may end it before its budget
+    warm_from: str | None = None  # the phase directory of the team's last policy
+
+
+class _PhaseCallback(BaseCallback):
+    """Collects the finished episodes, saves a checkpoint every ``every`` steps and stops the phase when
+    its rule says so; ``on_progress(steps)`` is told as steps go by."""
+
+    def __init__(self, save, recipe: Recipe, phase: Phase, episodes: dict, every: int, on_progress=None):
+        super().__init__()
+        self.save, self.rule, self.phase = save, recipe.phase, phase
+        self.episodes, self.every, self.on_progress = episodes, every, on_progress
+        self.next_save = None
+        self.stopped_by_rule = False  # set at a rollout's end: the next rollout's first step stops the phase
+
+    def _on_training_start(self):
+        self.next_save = self.num_timesteps + self.every
+        self._reported = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.stopped_by_rule:
+            return False
+        for info in self.locals["infos"]:
+            episode = info.get("episode")
+            if episode is not None:
+                self.episodes["returns"].append(float(episode["r"]))
+                self.episodes["lengths"].append(int(episode["l"]))
+                self.episodes["outcomes"].append(str(info.get("outcome", "")))
+        if self.on_progress is not None and self.num_timesteps - self._reported >= 1000:
+            self.on_progress(self.num_timesteps - self._reported)
+            self._reported = self.num_timesteps
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self.num_timesteps >= self.next_save:
+            self.save()
+            self.next_save = self.num_timesteps + self.every
+        rule = self.rule
+        if self.phase.stop_rule and plateaued(self.episodes["returns"], rule.window, rule.min_episodes,
+                                              rule.min_delta):
+            self.stopped_by_rule = True
+
+
+def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_progress=None) -> dict:
+    """Train ``phase`` (continuing its checkpoint if one exists) and return its manifest record."""
+    folder, checkpoint = run.phase_dir(phase.name), run.checkpoint_dir(phase.name)
+    progress = _read_progress(checkpoint)
+    venv = _team_venv(recipe, phase, seed + 1000 * int(phase.name[1:]))
+    try:
+        model, venv = _learner(run, recipe, phase, venv, checkpoint if progress else None, seed)
+        episodes = progress["episodes"] if progress else {"returns": [], "lengths": [], "outcomes": []}
+        wall_before = progress["wall_s"] if progress else 0.0
+        started = time.monotonic()
+
+        def save():
+            _save_learner(checkpoint, model, venv)
+            write_json(checkpoint / PROGRESS, {"steps": int(model.num_timesteps), "episodes": episodes,
+                                               "wall_s": wall_before + time.monotonic() - started})
+
+        callback = _PhaseCallback(save, recipe, phase, episodes, recipe.schedule.checkpoint_steps, on_progress)
+        remaining = phase.budget - int(model.num_timesteps)
+        if remaining > 0:
+            model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name=phase.name,
+                        progress_bar=False)
+        wall = wall_before + time.monotonic() - started
+        _save_learner(folder, model, venv)
+        statistics = team_envs.statistics_of(venv)
+        contract = _contract(recipe, phase)
+        export_sb3(model, folder / f"{phase.team}.onnx", normalization=statistics, **contract)
+        save_episodes(folder / EPISODES, **episodes)
+    finally:
+        venv.close()
+    steps = int(model.num_timesteps)
+    return {"phase": phase.name, "team": phase.team, "opponent": phase.opponent, "n_chasers": phase.n_chasers,
+            "steps": steps, "episodes": len(episodes["returns"]), "wall_s": round(wall, 1),
+            "steps_per_s": round(steps / wall, 1) if wall > 0 else None,
+            "stop": "plateau" if callback.stopped_by_rule else "budget",
+            "policy": str((folder / f"{phase.team}.onnx").relative_to(run.root))}
+
+
+def _team_venv(recipe, phase: Phase, seed: int):
+    if phase.team == "runner":
+        venv = team_envs.runner_venv(recipe, phase.opponent, phase.n_chasers, seed)
+    else:
+        venv = team_envs.chaser_venv(recipe, phase.opponent, phase.n_chasers, seed)
+    return venv
+
+
+def _learner(run, recipe, phase: Phase, venv, checkpoint: Path | None, seed: int):
+    """The phase's learner and its (normalised) env: from the checkpoint, warm-started from the team's last
+    phase (widened when the observation grew), or fresh."""
+    if checkpoint is not None:
+        venv = team_envs.normalized(venv, recipe, load_statistics(checkpoint / STATISTICS))
+        model = _load(recipe, checkpoint / MODEL, venv)
+        return model, venv
+    statistics, state, index = None, None, None
+    if phase.warm_from is not None:
+        source = run.root / phase.warm_from
+        statistics = load_statistics(source / STATISTICS)
+        previous = _load(recipe, source / MODEL, None)
+        state = previous.policy.state_dict()
+        old_width = previous.observation_space.shape[0]
+        new_width = venv.observation_space.shape[0]
+        if old_width != new_width:
+            index = ppo.input_index(old_width, new_width, int(recipe.game_settings.get("history", 1)), keep=3)
+            if statistics is not None:
+                statistics = ppo.widen_statistics(statistics, index, new_width)
+    venv = team_envs.normalized(venv, recipe, statistics)
+    model = ppo.build_model(recipe.ppo, venv, seed, tensorboard_log=str(run.root / "tensorboard"))
+    if state is not None:
+        ppo.warm_start(model, state, index)
+    return model, venv
+
+
+def _load(recipe: Recipe, path: Path, venv):
+    """An SB3 zip of this run; the schedule-dependent objects are rebuilt from the recipe, not unpickled."""
+    custom = {"learning_rate": ppo.learning_rate(recipe.ppo), "lr_schedule": ppo.learning_rate(recipe.ppo),
+              "clip_range": recipe.ppo.clip_range}
+    if recipe.ppo.recurrent:
+        from sb3_contrib import RecurrentPPO as algorithm
+    else:
+        from stable_baselines3 import PPO as algorithm
+    return algorithm.load(path, env=venv, device=recipe.ppo.device, custom_objects=custom)
+
+
+def _save_learner(folder: Path, model, venv) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    with atomic_path(folder / MODEL) as temporary, open(temporary, "wb") as handle:
+        model.save(handle)  # a file object: given a path without ".zip", SB3 would append one
+    save_statistics(folder / STATISTICS, team_envs.statistics_of(venv))
+
+
+def _read_progress(checkpoint: Path) -> dict | None:
+    path = checkpoint / PROGRESS
+    if not (path.is_file() and (checkpoint / MODEL).is_file()):
+        return None
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def _contract(recipe: Recipe, phase: Phase) -> dict:
+    settings = recipe.game_settings
+    return {"role": phase.team, "n_chasers": phase.n_chasers, "frame": settings.get("frame", "yaw"),
+            "velocities": bool(settings.get("velocities", False)), "history": int(settings.get("history", 1))}

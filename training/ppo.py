@@ -1,0 +1,86 @@
+"""The PPO set-up of a recipe on stable-baselines3: building a learner, warm-starting it from a team's last
+policy (widening the input layer when the observation grew), and the observation statistics that go with it.
+
+The paper's Table "Parameters of AMS-PPO" is the ``paper`` recipe's ``ppo`` section. ``recurrent: true`` builds
+sb3-contrib's RecurrentPPO with an LSTM (CPC-TP's policy) instead of PPO.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from pb_pursuit.training.recipe import PPOSettings
+
+ACTIVATION_MODULES = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "sigmoid": torch.nn.Sigmoid, "silu": torch.nn.SiLU}
+
+
+def learning_rate(settings: PPOSettings):
+    """The recipe's learning rate: constant, or decaying linearly to 0 over the phase (SB3's progress 1 -> 0)."""
+    rate = settings.learning_rate
+    if settings.lr_schedule == "constant":
+        return rate
+
+    def linear(progress_remaining: float) -> float:
+        return rate * progress_remaining
+
+    return linear
+
+
+def build_model(settings: PPOSettings, venv, seed: int, tensorboard_log: str | None = None):
+    """A fresh PPO (or RecurrentPPO) learner for ``venv`` with the recipe's hyperparameters."""
+    policy_kwargs = {"net_arch": {"pi": list(settings.net_arch), "vf": list(settings.net_arch)},
+                     "activation_fn": ACTIVATION_MODULES[settings.activation],
+                     "log_std_init": settings.log_std_init}
+    common = {"n_steps": settings.n_steps, "batch_size": settings.batch_size, "n_epochs": settings.n_epochs,
+              "learning_rate": learning_rate(settings), "ent_coef": settings.ent_coef,
+              "clip_range": settings.clip_range, "gae_lambda": settings.gae_lambda, "gamma": settings.gamma,
+              "seed": seed, "device": settings.device, "verbose": 0, "tensorboard_log": tensorboard_log}
+    if settings.recurrent:
+        from sb3_contrib import RecurrentPPO
+
+        policy_kwargs.update(lstm_hidden_size=settings.lstm_hidden, n_lstm_layers=1, shared_lstm=False,
+                             enable_critic_lstm=True)
+        return RecurrentPPO("MlpLstmPolicy", venv, policy_kwargs=policy_kwargs, **common)
+    from stable_baselines3 import PPO
+
+    return PPO("MlpPolicy", venv, policy_kwargs=policy_kwargs, **common)
+
+
+def input_index(old_width: int, new_width: int, history: int, keep: int) -> np.ndarray:
+    """Where each input of an observation ``old_width`` wide lands in one ``new_width`` wide, when every one
+    of the ``history`` frames grew in the middle: its first ``keep`` entries (the target) stay first, the
+    rest (the velocity) move to the end of the frame, the new entries (the chasers) come in between."""
+    old_frame, new_frame = old_width // history, new_width // history
+    if old_frame * history != old_width or new_frame * history != new_width or new_frame < old_frame:
+        raise ValueError(f"cannot widen observations {old_width} -> {new_width} wide over {history} frame(s)")
+    index = []
+    for f in range(history):
+        for j in range(old_frame):
+            index.append(f * new_frame + (j if j < keep else j + new_frame - old_frame))
+    return np.array(index)
+
+
+def warm_start(model, state_dict: dict, index: np.ndarray | None) -> None:
+    """Load ``state_dict`` (of the team's last policy) into ``model``; with ``index`` (`input_index`), the old
+    network's input weights go to those columns of the wider first layers and the new columns start at zero,
+    so the warm-started policy acts exactly as before until it learns to use the new inputs."""
+    own = model.policy.state_dict()
+    loaded = {}
+    for name, value in state_dict.items():
+        target = own[name]
+        if value.shape != target.shape:
+            if index is None or value.ndim != 2 or value.shape[1] != len(index) or target.shape[0] != value.shape[0]:
+                raise ValueError(f"cannot warm-start {name}: shape {tuple(value.shape)} vs {tuple(target.shape)}")
+            wider = torch.zeros_like(target)
+            wider[:, torch.as_tensor(index)] = value
+            value = wider
+        loaded[name] = value
+    model.policy.load_state_dict(loaded)
+
+
+def widen_statistics(stats: dict, index: np.ndarray, new_width: int) -> dict:
+    """Observation normalisation statistics (mean, var) widened like `warm_start`'s weights: the new
+    entries start at mean 0, variance 1 and are then learnt."""
+    mean, var = np.zeros(new_width), np.ones(new_width)
+    mean[index], var[index] = stats["mean"], stats["var"]
+    return dict(stats, mean=mean, var=var)

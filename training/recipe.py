@@ -1,0 +1,317 @@
+"""Training recipes: YAML files (``training/recipes/*.yaml``, or any path) read into one checked, frozen `Recipe`.
+
+A recipe has five sections, each optional but ``name``; ``extends: OTHER`` starts from another recipe (by name
+or path) and overrides it key by key, so that ``quick`` and ``smoke`` say only how they differ from ``paper``.
+
+- ``game``: the env every phase trains and evaluates in: any `pb_pursuit.game.GameConfig` field (n_chasers
+  among them), ``scenario``, ``randomization`` and ``latency`` (presets, dicts or YAML paths).
+- ``shaping``: potential-based shaping (`pb_pursuit.training.shaping`): ``runner`` and ``chaser``, the scales of
+  Phi = -scale * distance (0: the paper's reward), and ``terminal``.
+- ``ppo``: stable-baselines3 PPO, one set for both teams (`PPOSettings`).
+- ``schedule``: Algorithm 1 (`ScheduleSettings`): kind, S0's budget, which team goes first, k_max, eta, the
+  evaluation, checkpoints.
+- ``phase``: when one phase ends (`PhaseRule`).
+
+Every error names the recipe file and the bad key (``ppo.batch_size``) and says what is accepted; unknown keys
+are refused, since a misspelt key silently left at its default is a run of hours wasted.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from importlib import resources
+from pathlib import Path
+
+from pb_pursuit.common.checks import check_choice, check_count, check_switch
+from pb_pursuit.common.vocabulary import ROLES
+from pb_pursuit.common.yaml_files import excerpt, read_yaml
+
+ACTIVATIONS = ("tanh", "relu", "sigmoid", "silu")  # silu is the released models' swish
+LR_SCHEDULES = ("linear", "constant")
+SCHEDULE_KINDS = ("ams", "direct", "fixed")
+TERMINALS = ("keep", "zero")
+GAME_EXTRAS = ("scenario", "randomization", "latency")
+
+
+def recipe_names() -> list[str]:
+    """The recipes shipped in ``training/recipes/``."""
+    folder = resources.files("pb_pursuit.training") / "recipes"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def recipe_path(spec) -> Path:
+    """The YAML file ``spec`` names: a shipped recipe's name, or a path."""
+    if isinstance(spec, str) and spec in recipe_names():
+        return Path(str(resources.files("pb_pursuit.training") / "recipes" / f"{spec}.yaml"))
+    if not isinstance(spec, (str, Path)) or Path(spec).suffix not in (".yaml", ".yml"):
+        raise ValueError(f"recipe must be one of {recipe_names()} or the path of a .yaml file, got {excerpt(spec)}")
+    return Path(spec)
+
+
+def _number(name, value, minimum=None, maximum=None, strict_minimum=False) -> float:
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(float(value))
+    if ok and minimum is not None:
+        ok = value > minimum if strict_minimum else value >= minimum
+    if ok and maximum is not None:
+        ok = value <= maximum
+    if not ok:
+        low = "" if minimum is None else f"{'>' if strict_minimum else '>='} {minimum}"
+        high = "" if maximum is None else f"<= {maximum}"
+        raise ValueError(f"{name} must be a finite number {' and '.join(x for x in (low, high) if x)}, got "
+                         f"{excerpt(value)}")
+    return float(value)
+
+
+@dataclasses.dataclass(frozen=True)
+class ShapingSettings:
+    runner: float = 100.0
+    chaser: float = 100.0
+    terminal: str = "keep"
+
+    def check(self, at):
+        _number(f"{at}.runner", self.runner, 0)
+        _number(f"{at}.chaser", self.chaser, 0)
+        check_choice(f"{at}.terminal", self.terminal, TERMINALS)
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOSettings:
+    n_envs: int = 4
+    n_steps: int = 1024
+    batch_size: int = 1024
+    n_epochs: int = 3
+    learning_rate: float = 3e-4
+    lr_schedule: str = "linear"
+    ent_coef: float = 0.01
+    clip_range: float = 0.2
+    gae_lambda: float = 0.95
+    gamma: float = 0.99
+    net_arch: tuple = (512, 512)
+    activation: str = "sigmoid"
+    log_std_init: float = 0.0
+    normalize: bool = True
+    recurrent: bool = False
+    lstm_hidden: int = 128
+    device: str = "cpu"
+
+    def check(self, at):
+        check_count(f"{at}.n_envs", self.n_envs, minimum=1, maximum=256)
+        check_count(f"{at}.n_steps", self.n_steps, minimum=2)
+        check_count(f"{at}.batch_size", self.batch_size, minimum=2)
+        check_count(f"{at}.n_epochs", self.n_epochs, minimum=1)
+        _number(f"{at}.learning_rate", self.learning_rate, 0, 1, strict_minimum=True)
+        check_choice(f"{at}.lr_schedule", self.lr_schedule, LR_SCHEDULES)
+        _number(f"{at}.ent_coef", self.ent_coef, 0)
+        _number(f"{at}.clip_range", self.clip_range, 0, 1, strict_minimum=True)
+        _number(f"{at}.gae_lambda", self.gae_lambda, 0, 1)
+        _number(f"{at}.gamma", self.gamma, 0, 1, strict_minimum=True)
+        if not isinstance(self.net_arch, tuple) or not self.net_arch or \
+                not all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= 4096 for w in self.net_arch):
+            raise ValueError(f"{at}.net_arch must be a list of layer widths in [1, 4096], got {excerpt(self.net_arch)}")
+        check_choice(f"{at}.activation", self.activation, ACTIVATIONS)
+        _number(f"{at}.log_std_init", self.log_std_init, -5, 2)
+        check_switch(f"{at}.normalize", self.normalize)
+        check_switch(f"{at}.recurrent", self.recurrent)
+        check_count(f"{at}.lstm_hidden", self.lstm_hidden, minimum=1, maximum=4096)
+        check_choice(f"{at}.device", self.device, ("cpu", "cuda", "auto"))
+        rollout = self.n_envs * self.n_steps
+        if rollout % self.batch_size:
+            raise ValueError(f"{at}.batch_size ({self.batch_size}) must divide the rollout, n_envs x n_steps = "
+                             f"{rollout}, so that every minibatch is full")
+
+    @property
+    def rollout(self) -> int:
+        return self.n_envs * self.n_steps
+
+
+@dataclasses.dataclass(frozen=True)
+class PhaseRule:
+    """A phase ends at ``max_steps``, or once it has run ``min_episodes`` and the mean return over a window of
+    ``window`` episodes has not risen by ``min_delta`` above its best earlier value within the last ``window``
+    episodes (`pb_pursuit.training.stopping.plateaued`)."""
+
+    max_steps: int = 2_000_000
+    min_episodes: int = 2000
+    window: int = 1000
+    min_delta: float = 50.0
+
+    def check(self, at):
+        check_count(f"{at}.max_steps", self.max_steps, minimum=1)
+        check_count(f"{at}.min_episodes", self.min_episodes, minimum=1)
+        check_count(f"{at}.window", self.window, minimum=1)
+        _number(f"{at}.min_delta", self.min_delta, 0)
+
+
+@dataclasses.dataclass(frozen=True)
+class ScheduleSettings:
+    kind: str = "ams"
+    cold_start_steps: int = 1_500_000
+    first_team: str = "chaser"
+    phases: tuple = ()  # kind "fixed": ({"team": ..., "opponent": ...}, ...)
+    opponents: tuple = (("runner", "straight"), ("chaser", "pid"))  # who a team first meets with no trained rival
+    k_max: int = 10
+    eta: float = 0.1
+    eval_episodes: int = 500
+    eval_scenario: str = "paper-test"
+    checkpoint_steps: int = 50_000
+    direct_steps: int = 0  # kind "direct": rollout-sized turns when 0
+
+    def check(self, at):
+        check_choice(f"{at}.kind", self.kind, SCHEDULE_KINDS)
+        check_count(f"{at}.cold_start_steps", self.cold_start_steps)
+        check_choice(f"{at}.first_team", self.first_team, ROLES)
+        check_count(f"{at}.k_max", self.k_max, minimum=1, maximum=100)
+        _number(f"{at}.eta", self.eta, 0, 1)
+        check_count(f"{at}.eval_episodes", self.eval_episodes, minimum=1)
+        check_choice(f"{at}.eval_scenario", self.eval_scenario, ("random", "paper-test", "flight-geometry"))
+        check_count(f"{at}.checkpoint_steps", self.checkpoint_steps, minimum=1)
+        check_count(f"{at}.direct_steps", self.direct_steps)
+        opponents = dict(self.opponents)
+        if set(opponents) != set(ROLES) or not all(isinstance(v, str) for v in opponents.values()):
+            raise ValueError(f"{at}.opponents must give a policy spec for both 'runner' and 'chaser', got "
+                             f"{excerpt(opponents)}")
+        if self.kind == "fixed":
+            if not self.phases:
+                raise ValueError(f"{at}.phases must list the phases of a kind 'fixed' schedule, e.g. "
+                                 f"[{{team: runner, opponent: pid}}]")
+            for k, phase in enumerate(self.phases):
+                where = f"{at}.phases[{k}]"
+                if not isinstance(phase, dict) or set(phase) - {"team", "opponent"} or "team" not in phase:
+                    raise ValueError(f"{where} must be {{team: runner|chaser, opponent: SPEC}}, got {excerpt(phase)}")
+                check_choice(f"{where}.team", phase["team"], ROLES)
+                if not isinstance(phase.get("opponent", ""), str):
+                    raise ValueError(f"{where}.opponent must be a policy spec, got {excerpt(phase['opponent'])}")
+        elif self.phases:
+            raise ValueError(f"{at}.phases applies to kind 'fixed' only (kind is {self.kind!r})")
+
+    def opponent(self, team: str) -> str:
+        """The policy the other side of ``team`` flies before it has trained one."""
+        return dict(self.opponents)["chaser" if team == "runner" else "runner"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Recipe:
+    name: str
+    description: str = ""
+    seed: int = 0
+    game: tuple = ()  # (key, value) pairs: GameConfig fields, scenario, randomization, latency
+    shaping: ShapingSettings = ShapingSettings()
+    ppo: PPOSettings = PPOSettings()
+    schedule: ScheduleSettings = ScheduleSettings()
+    phase: PhaseRule = PhaseRule()
+    source: str = ""
+
+    @property
+    def game_settings(self) -> dict:
+        """The env's keyword arguments (n_chasers included), randomisation and latency among them."""
+        return dict(self.game)
+
+    def as_dict(self) -> dict:
+        """The recipe as plain data (what the manifest records and `from_dict` reads back)."""
+        data = dataclasses.asdict(self)
+        data["game"] = dict(self.game)
+        data["schedule"]["opponents"] = dict(self.schedule.opponents)
+        data["schedule"]["phases"] = [dict(p) for p in self.schedule.phases]
+        data["ppo"]["net_arch"] = list(self.ppo.net_arch)
+        data.pop("source")
+        return data
+
+
+SECTIONS = {"shaping": ShapingSettings, "ppo": PPOSettings, "schedule": ScheduleSettings, "phase": PhaseRule}
+TOP_KEYS = ("name", "description", "seed", "extends", "game") + tuple(SECTIONS)
+
+
+def load_recipe(spec) -> Recipe:
+    """The checked recipe named by ``spec`` (a shipped name or a YAML path); ValueError naming the file and key."""
+    path = recipe_path(spec)
+    data = _merged(path, seen=())
+    try:
+        return from_dict(data, source=str(path))
+    except ValueError as exc:
+        raise ValueError(f"recipe {path}: {exc}") from None
+
+
+def _merged(path: Path, seen: tuple) -> dict:
+    data = read_yaml(path, "recipe")
+    if not isinstance(data, dict):
+        raise ValueError(f"recipe {path} must be a mapping of sections, got {excerpt(data)}")
+    parent = data.pop("extends", None)
+    if parent is None:
+        return data
+    parent_path = recipe_path(parent) if not (isinstance(parent, str) and parent.endswith((".yaml", ".yml"))) \
+        else (path.parent / parent)
+    if parent_path.resolve() in seen or parent_path.resolve() == path.resolve():
+        raise ValueError(f"recipe {path}: 'extends' runs in a circle through {parent_path}")
+    base = _merged(parent_path, seen + (path.resolve(),))
+    for key, value in data.items():
+        if isinstance(value, dict) and isinstance(base.get(key), dict):
+            base[key] = {**base[key], **value}
+        else:
+            base[key] = value
+    return base
+
+
+def from_dict(data: dict, source: str = "") -> Recipe:
+    """A checked `Recipe` from plain data (a recipe file's mapping, or `Recipe.as_dict`)."""
+    unknown = sorted(set(data) - set(TOP_KEYS))
+    if unknown:
+        raise ValueError(f"unknown key(s) {unknown}; a recipe has {list(TOP_KEYS)}")
+    if not isinstance(data.get("name"), str) or not data["name"]:
+        raise ValueError("name must be a non-empty string")
+    if not isinstance(data.get("description", ""), str):
+        raise ValueError("description must be a string")
+    seed = check_count("seed", data.get("seed", 0))
+    sections = {}
+    for key, cls in SECTIONS.items():
+        values = data.get(key) or {}
+        if not isinstance(values, dict):
+            raise ValueError(f"{key} must be a mapping, got {excerpt(values)}")
+        fields = {f.name for f in dataclasses.fields(cls)}
+        bad = sorted(set(values) - fields)
+        if bad:
+            raise ValueError(f"unknown key(s) {[f'{key}.{b}' for b in bad]}; {key} accepts {sorted(fields)}")
+        values = dict(values)
+        if key == "ppo" and "net_arch" in values:
+            values["net_arch"] = tuple(values["net_arch"]) if isinstance(values["net_arch"], list) \
+                else values["net_arch"]
+        if key == "schedule":
+            if "opponents" in values:
+                if not isinstance(values["opponents"], dict):
+                    raise ValueError(f"schedule.opponents must be a mapping, got {excerpt(values['opponents'])}")
+                values["opponents"] = tuple(sorted({**dict(ScheduleSettings.opponents),
+                                                    **values["opponents"]}.items()))
+            if "phases" in values:
+                if not isinstance(values["phases"], list):
+                    raise ValueError(f"schedule.phases must be a list, got {excerpt(values['phases'])}")
+                values["phases"] = tuple(values["phases"])
+        section = cls(**values)
+        section.check(key)
+        sections[key] = section
+    game = data.get("game") or {}
+    if not isinstance(game, dict):
+        raise ValueError(f"game must be a mapping, got {excerpt(game)}")
+    _check_game(game)
+    return Recipe(name=data["name"], description=data.get("description", ""), seed=seed,
+                  game=tuple(sorted(game.items())), source=source, **sections)
+
+
+def _check_game(game: dict) -> None:
+    """Build what the game settings name, so that a bad one fails now and not hours into a run."""
+    from pb_pursuit.game import GameConfig
+    from pb_pursuit.game.scenarios import resolve_scenario
+    from pb_pursuit.perturb.latency import Latency
+    from pb_pursuit.perturb.randomization import Randomization
+
+    fields = {f.name for f in dataclasses.fields(GameConfig)}
+    bad = sorted(set(game) - fields - set(GAME_EXTRAS))
+    if bad:
+        raise ValueError(f"unknown key(s) {[f'game.{b}' for b in bad]}; game accepts the GameConfig fields "
+                         f"{sorted(fields)} and {list(GAME_EXTRAS)}")
+    try:
+        GameConfig(**{k: v for k, v in game.items() if k in fields})
+        resolve_scenario(game.get("scenario", "random"))
+        Randomization.from_spec(game.get("randomization"))
+        Latency.from_spec(game.get("latency"))
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"game: {exc}") from None

@@ -1,0 +1,53 @@
+# AMS-PPO as the paper trains it (Table "Parameters of AMS-PPO"), with the budgets scaled to a 2-core machine.
+#
+#                     paper (18 Unity arenas)        here
+#   S0 cold start     not stated                     1.5M steps
+#   phase stop test   after 1M episodes, l_sw 1000   after 2000 episodes, window 1000 episodes
+#   phase budget      not stated                     3M steps
+#   ws, eta, k_max    500, 0.1, 10                   500, 0.1, 10
+#
+# Where the paper's settings do not learn S0 here (docs/training.md has the measurements), the working choice
+# is set and the paper's value named beside it.
+name: paper
+description: AMS-PPO with the paper's PPO table, tello randomisation and latency, potential shaping
+seed: 0
+game:
+  n_chasers: 2
+  frame: yaw
+  velocities: true          # the drone's own velocity: the Tello's lagging response is not observable without it
+  scenario: random
+  randomization: tello
+  latency: tello
+shaping:
+  runner: 100.0             # Phi = -100 d; 0 is the paper's sparse reward, which S0 does not learn from here
+  chaser: 100.0
+  terminal: keep
+ppo:
+  n_envs: 4
+  n_steps: 2560             # buffer 10240 = 4 envs x 2560
+  batch_size: 1024
+  n_epochs: 3
+  learning_rate: 3.0e-4
+  lr_schedule: linear
+  ent_coef: 0.0             # paper 0.01: with it the runner's action noise grows and S0 does not learn
+  clip_range: 0.2
+  gae_lambda: 0.95
+  gamma: 0.99
+  net_arch: [512, 512]
+  activation: silu          # the paper's text says sigmoid; its released models use swish (silu)
+  log_std_init: -1.0        # SB3's default 0 (std 1 at vmax) crashes the runner into walls before it learns
+  normalize: true
+schedule:
+  kind: ams
+  cold_start_steps: 1500000
+  first_team: chaser
+  k_max: 10
+  eta: 0.1
+  eval_episodes: 500
+  eval_scenario: paper-test
+  checkpoint_steps: 100000
+phase:
+  max_steps: 3000000
+  min_episodes: 2000
+  window: 1000
+  min_delta: 50.0

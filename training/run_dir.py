@@ -1,0 +1,138 @@
+"""A training run's directory: what it holds, written so that a run stopped at any moment resumes.
+
+    RUN/manifest.json         the recipe, the commit, the env settings, the finished phases in order
+    RUN/runner.onnx, chaser.onnx   each team's latest policy (raw observations in, normalised actions out)
+    RUN/phases/S<k>/          a finished phase: model.zip (SB3), normalization.npz, <team>.onnx, episodes.npz
+    RUN/phases/S<k>/checkpoint/   the phase in progress: model.zip, normalization.npz, progress.json
+    RUN/tensorboard/          SB3's TensorBoard logs
+    RUN/report.md, *.png      the run's report (`pb_pursuit.training.report`)
+
+Every file is written under a temporary name and renamed, and a phase counts as finished only once the
+manifest lists it, which is written last: a kill between any two writes leaves either the old state or the
+new one. Statistics are .npz read with ``allow_pickle=False``; models are SB3 zips, whose weights torch reads
+with ``weights_only``; SB3 unpickles the rest of a zip, so a run only ever loads zips from its own directory.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from pb_pursuit.common.atomic_write import atomic_path, write_json
+from pb_pursuit.training.recipe import Recipe, from_dict
+
+MANIFEST = "manifest.json"
+FORMAT = 1
+
+
+def commit() -> str:
+    """The checkout's git commit (with "+dirty" when it has changes), or "unknown" outside a checkout."""
+    here = Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
+                               capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    if rev.returncode != 0:
+        return "unknown"
+    return rev.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+class RunDirectory:
+    """The files of one run (module docstring). ``create`` starts a new one, ``open`` an existing one."""
+
+    def __init__(self, root: Path, manifest: dict):
+        self.root = Path(root)
+        self.manifest = manifest
+
+    # ------------------------------------------------------------------ life cycle
+    @classmethod
+    def create(cls, root, recipe: Recipe, environment: dict) -> RunDirectory:
+        root = Path(root)
+        if (root / MANIFEST).exists():
+            raise ValueError(f"{root} already holds a run; continue it with --resume {root}, or pick another --out")
+        if root.exists() and any(root.iterdir()):
+            raise ValueError(f"{root} exists and is not empty; pick a new --out directory")
+        root.mkdir(parents=True, exist_ok=True)
+        manifest = {"format": FORMAT, "recipe": recipe.as_dict(), "recipe_source": recipe.source,
+                    "commit": commit(), "environment": environment, "phases": [], "finished": False,
+                    "stop": None}
+        run = cls(root, manifest)
+        run.save_manifest()
+        return run
+
+    @classmethod
+    def open(cls, root) -> RunDirectory:
+        root = Path(root)
+        path = root / MANIFEST
+        if not path.is_file():
+            raise ValueError(f"{root} is not a training run (no {MANIFEST}); start one with --config")
+        try:
+            manifest = json.loads(path.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{path} is not a readable manifest: {exc}") from None
+        if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+            raise ValueError(f"{path} is not a format-{FORMAT} manifest of pb_pursuit training")
+        return cls(root, manifest)
+
+    @property
+    def recipe(self) -> Recipe:
+        return from_dict(self.manifest["recipe"], source=self.manifest.get("recipe_source", ""))
+
+    def save_manifest(self) -> None:
+        write_json(self.root / MANIFEST, self.manifest)
+
+    # ------------------------------------------------------------------ phases
+    def phase_dir(self, name: str) -> Path:
+        return self.root / "phases" / name
+
+    def checkpoint_dir(self, name: str) -> Path:
+        return self.phase_dir(name) / "checkpoint"
+
+    def finished(self, name: str) -> dict | None:
+        """The manifest's record of phase ``name`` if it has finished."""
+        return next((p for p in self.manifest["phases"] if p["phase"] == name), None)
+
+    def last_of(self, team: str) -> dict | None:
+        """The record of the last finished phase that trained ``team``."""
+        return next((p for p in reversed(self.manifest["phases"]) if p["team"] == team), None)
+
+    def record(self, entry: dict) -> None:
+        """Add a finished phase to the manifest (the step that makes it count as finished)."""
+        self.manifest["phases"] = [p for p in self.manifest["phases"] if p["phase"] != entry["phase"]] + [entry]
+        self.save_manifest()
+
+    def finish(self, stop: str) -> None:
+        self.manifest["finished"], self.manifest["stop"] = True, stop
+        self.save_manifest()
+
+
+def save_statistics(path: Path, statistics: dict | None) -> None:
+    """Observation and return statistics as .npz (nothing when a recipe does not normalise)."""
+    if statistics is None:
+        return
+    with atomic_path(path) as temporary, open(temporary, "wb") as handle:
+        np.savez(handle, **{k: np.asarray(v) for k, v in statistics.items()})
+
+
+def load_statistics(path: Path) -> dict | None:
+    if not path.is_file():
+        return None
+    with np.load(path, allow_pickle=False) as data:
+        return {k: (data[k] if data[k].ndim else float(data[k])) for k in data.files}
+
+
+def save_episodes(path: Path, returns, lengths, outcomes) -> None:
+    """A phase's episodes in order: return, length [steps] and outcome of each."""
+    with atomic_path(path) as temporary, open(temporary, "wb") as handle:
+        np.savez(handle, returns=np.asarray(returns, dtype=float), lengths=np.asarray(lengths, dtype=np.int64),
+                 outcomes=np.asarray(outcomes, dtype="U16"))
+
+
+def load_episodes(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as data:
+        return {"returns": data["returns"].tolist(), "lengths": data["lengths"].tolist(),
+                "outcomes": data["outcomes"].tolist()}

@@ -1,0 +1,222 @@
+"""AMS-PPO, the paper's Algorithm 1, over a run directory; `train` starts a run or continues one.
+
+    S0 (cold start): the runner alone learns to reach random targets.
+    for k = 1 .. k_max:
+        team_k = the chasers for odd k, the runner for even k (``first_team`` swaps them)
+        train team_k against the other team frozen at its latest policy, warm-starting team_k's own,
+            until its mean return plateaus (`pb_pursuit.training.stopping.plateaued`) or the phase budget
+        evaluate sr_r and sr_c over ws test episodes (deterministic actions, fixed seeds)
+        stop when |sr_r - sr_c| <= eta (`pb_pursuit.training.stopping.converged`)
+
+Recipes of the same machinery (``schedule.kind``): "ams" (above), "direct" (the paper's ablation: both teams
+learn at once; here in turns of one rollout each, ``direct_steps``, with no stop rule but the budget) and
+"fixed" (a listed sequence of phases against named opponents: the "PPO" baseline, a runner trained once against
+PID chasers, and the two halves of CPC-TP). A team that has not trained yet is flown by
+``schedule.opponents`` (a straight-flying runner, PID chasers).
+
+Resuming: finished phases are read from the manifest and never trained again; the phase in progress continues
+from its last checkpoint; the evaluation and the stop rule then run as they would have.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import signal
+from pathlib import Path
+
+from pb_pursuit.common.atomic_write import atomic_path
+from pb_pursuit.eval.evaluate import evaluate
+from pb_pursuit.training import ppo, team_envs
+from pb_pursuit.training.phase import MODEL, STATISTICS, Phase, _load, train_phase
+from pb_pursuit.training.recipe import Recipe, load_recipe
+from pb_pursuit.training.run_dir import RunDirectory, load_statistics, save_statistics
+from pb_pursuit.training.stopping import converged
+
+log = logging.getLogger(__name__)
+OTHER = {"runner": "chaser", "chaser": "runner"}
+
+
+def train(config=None, out=None, resume=None, progress=None, workers: int | None = None) -> RunDirectory:
+    """Run the recipe ``config`` (a name or YAML path) into the new directory ``out``, or continue the run
+    in ``resume``; returns the run directory. ``progress(phase_name, steps_done, budget)`` hears of progress.
+    SIGTERM stops the run like Ctrl-C: the last checkpoint stays, and ``resume`` continues from it."""
+    if (config is None) == (resume is None):
+        raise ValueError("give either a recipe (config) and out, or resume=RUN_DIR")
+    if resume is not None:
+        run = RunDirectory.open(resume)
+        recipe = run.recipe
+    else:
+        if out is None:
+            raise ValueError("out (the new run directory) is needed with a recipe")
+        recipe = load_recipe(config)
+        run = RunDirectory.create(out, recipe, environment=_environment(recipe))
+    previous = signal.signal(signal.SIGTERM, _interrupt) if _main_thread() else None
+    try:
+        _schedule(run, recipe, progress, workers)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    return run
+
+
+def _schedule(run: RunDirectory, recipe: Recipe, progress, workers) -> None:
+    if run.manifest["finished"]:
+        return
+    schedule, n_chasers = recipe.schedule, int(recipe.game_settings.get("n_chasers", 2))
+    if schedule.cold_start_steps:
+        phase = Phase("S0", "runner", None, 0, schedule.cold_start_steps, stop_rule=False)
+        _run_phase(run, recipe, phase, progress, workers, evaluate_in=("random", 0))
+        _widen_cold_start(run, recipe, n_chasers)
+    budget = recipe.phase.max_steps
+    if schedule.kind == "direct":
+        budget = schedule.direct_steps or recipe.ppo.rollout
+    for k, (team, opponent, last_phase) in enumerate(_phases(run, recipe), start=1):
+        previous = run.last_of(team)
+        phase = Phase(f"S{k}", team, opponent, n_chasers, budget, stop_rule=schedule.kind == "ams",
+                      warm_from=None if previous is None else str(Path(previous["policy"]).parent))
+        # a "direct" run's turns are short: only its last is evaluated
+        evaluated = schedule.kind != "direct" or last_phase
+        record = _run_phase(run, recipe, phase, progress, workers,
+                            evaluate_in=(schedule.eval_scenario, n_chasers) if evaluated else None)
+        if schedule.kind == "ams" and converged(record["sr_runner"], record["sr_chaser"], schedule.eta):
+            run.finish("converged")
+            return
+    run.finish("k_max" if schedule.kind == "ams" else "done")
+
+
+def _phases(run: RunDirectory, recipe: Recipe):
+    """(team, opponent spec, whether it is the last) of phases S1, S2, ... as the recipe's kind lays them out
+    ("direct": k_max turns of each team)."""
+    schedule = recipe.schedule
+    if schedule.kind == "fixed":
+        for k, entry in enumerate(schedule.phases, start=1):
+            yield entry["team"], entry.get("opponent") or schedule.opponent(entry["team"]), k == len(schedule.phases)
+        return
+    count = schedule.k_max if schedule.kind == "ams" else 2 * schedule.k_max
+    for k in range(1, count + 1):
+        team = schedule.first_team if k % 2 else OTHER[schedule.first_team]
+        yield team, _latest_policy(run, OTHER[team]) or schedule.opponent(team), k == count
+
+
+def _latest_policy(run: RunDirectory, team: str) -> str | None:
+    record = run.last_of(team)
+    return None if record is None else str(run.root / record["policy"])
+
+
+def _run_phase(run, recipe, phase: Phase, progress, workers, evaluate_in) -> dict:
+    record = run.finished(phase.name)
+    if record is not None:
+        return record
+    log.info("phase %s: %s against %s, up to %d steps", phase.name, phase.team, phase.opponent, phase.budget)
+    done = [0]
+
+    def advance(steps):
+        done[0] += steps
+        if progress is not None:
+            progress(phase.name, done[0], phase.budget)
+
+    record = train_phase(run, recipe, phase, recipe.seed, on_progress=advance)
+    if evaluate_in is None:
+        record.update(sr_runner=None, sr_chaser=None)
+    else:
+        record.update(_evaluate(run, recipe, record, *evaluate_in, workers))
+    _publish(run, phase, record)
+    run.record(record)
+    shutil.rmtree(run.checkpoint_dir(phase.name), ignore_errors=True)
+    return record
+
+
+def _evaluate(run, recipe, record, scenario, n_chasers, workers) -> dict:
+    """sr_r and sr_c of the teams' latest policies over ``eval_episodes`` deterministic, seeded episodes."""
+    policies = {record["team"]: str(run.root / record["policy"])}
+    other = OTHER[record["team"]]
+    policies[other] = _latest_policy(run, other) or recipe.schedule.opponent(record["team"])
+    if n_chasers == 0:
+        policies["chaser"] = "random"
+    game = {k: v for k, v in recipe.game_settings.items() if k not in ("n_chasers", "scenario")}
+    dynamics = game.pop("dynamics", "tello")
+    result = evaluate(policies["runner"], policies["chaser"], recipe.schedule.eval_episodes, scenario=scenario,
+                      n_chasers=n_chasers, dynamics=dynamics, seed=10_000_000, workers=workers or
+                      team_envs.worker_count(recipe.schedule.eval_episodes), **game)
+    sr_runner = result["success_rate"]  # every other outcome is the chasers' success
+    return {"sr_runner": sr_runner, "sr_chaser": 1.0 - sr_runner, "sr_runner_interval": result["success_interval"],
+            "eval": {"runner": _relative(run, policies["runner"]), "chasers": _relative(run, policies["chaser"]),
+                     "scenario": scenario, "episodes": result["episodes"], "counts": result["counts"]}}
+
+
+def _relative(run: RunDirectory, spec: str) -> str:
+    """A policy file of the run as a path relative to it (the run may move); other specs as they are."""
+    path = Path(spec)
+    return str(path.relative_to(run.root)) if path.is_absolute() and path.is_relative_to(run.root) else spec
+
+
+def _publish(run: RunDirectory, phase: Phase, record: dict) -> None:
+    """Copy the phase's policy to RUN/<team>.onnx, the team's latest (before the manifest names the phase)."""
+    source = run.root / record["policy"]
+    with atomic_path(run.root / f"{phase.team}.onnx") as temporary:
+        shutil.copyfile(source, temporary)
+
+
+def _widen_cold_start(run: RunDirectory, recipe: Recipe, n_chasers: int) -> None:
+    """S0's runner (trained alone) as a runner of the n-chaser game: phase "S0+" holds it with its input layer
+    widened, the chaser inputs at zero weight, so that it flies exactly as S0 did until it learns to see them."""
+    if run.finished("S0+") is not None or n_chasers == 0:
+        return
+    from pb_pursuit.policies.files import export_sb3
+
+    source, folder = run.phase_dir("S0"), run.phase_dir("S0+")
+    venv = team_envs.runner_venv(recipe, "random", n_chasers, recipe.seed)
+    try:
+        statistics = load_statistics(source / STATISTICS)
+        previous = _load(recipe, source / MODEL, None)
+        old_width, new_width = previous.observation_space.shape[0], venv.observation_space.shape[0]
+        index = ppo.input_index(old_width, new_width, int(recipe.game_settings.get("history", 1)), keep=3)
+        if statistics is not None:
+            statistics = ppo.widen_statistics(statistics, index, new_width)
+        normalized = team_envs.normalized(venv, recipe, statistics)
+        model = ppo.build_model(recipe.ppo, normalized, recipe.seed)
+        ppo.warm_start(model, previous.policy.state_dict(), index)
+        folder.mkdir(parents=True, exist_ok=True)
+        with atomic_path(folder / MODEL) as temporary, open(temporary, "wb") as handle:
+            model.save(handle)
+        save_statistics(folder / STATISTICS, statistics)
+        settings = recipe.game_settings
+        export_sb3(model, folder / "runner.onnx", role="runner", n_chasers=n_chasers,
+                   frame=settings.get("frame", "yaw"), velocities=bool(settings.get("velocities", False)),
+                   history=int(settings.get("history", 1)), normalization=statistics)
+    finally:
+        venv.close()
+    s0 = run.finished("S0")
+    record = {"phase": "S0+", "team": "runner", "opponent": None, "n_chasers": n_chasers, "steps": 0,
+              "episodes": 0, "wall_s": 0.0, "steps_per_s": None, "stop": "widened",
+              "sr_runner": s0["sr_runner"], "sr_chaser": s0["sr_chaser"],
+              "policy": str((folder / "runner.onnx").relative_to(run.root))}
+    _publish(run, Phase("S0+", "runner", None, n_chasers, 0, False), record)
+    run.record(record)
+
+
+def _environment(recipe: Recipe) -> dict:
+    """Every env setting of the run, defaults included, so that the policies' contract is complete."""
+    import dataclasses
+
+    from pb_pursuit.game import GameConfig
+
+    settings = recipe.game_settings
+    fields = {f.name for f in dataclasses.fields(GameConfig)}
+    config = GameConfig(**{k: v for k, v in settings.items() if k in fields})
+    values = {k: v for k, v in dataclasses.asdict(config).items() if k != "arena"}
+    values["arena"] = dataclasses.asdict(config.arena)
+    for key in ("scenario", "randomization", "latency"):
+        values[key] = settings.get(key, "random" if key == "scenario" else "none")
+    return values
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread() and os.name == "posix"
