@@ -32,4 +32,4 @@ def plateaued(returns, window: int, min_episodes: int, min_delta: float) -> bool
 
 def converged(sr_runner: float, sr_chaser: float, eta: float) -> bool:
     """The Nash-equilibrium criterion of the paper: the two success rates within ``eta`` of each other."""
-    return abs(sr_runner - sr_chaser) <= eta
+    return abs(sr_runner - sr_chaser) <= eta + 1e-9  # rates are ratios of counts: 0.55 - 0.45 > 0.1 in floats

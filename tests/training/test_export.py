@@ -1,0 +1,86 @@
+"""ONNX export of a trained actor: the observation normalisation is inside the graph, actions equal SB3's
+deterministic ones; warm starts that widen the input keep the policy's actions."""
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from pb_pursuit.policies import load
+from pb_pursuit.policies.files import export_sb3
+from pb_pursuit.training import ppo, team_envs
+from pb_pursuit.training.recipe import load_recipe
+
+
+def scrambled(model, seed):
+    """Random weights, so that parity is shown on a network that is not near zero."""
+    generator = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for parameter in model.policy.parameters():
+            fan_in = parameter.shape[-1] if parameter.ndim > 1 else 4
+            parameter.copy_(torch.randn(parameter.shape, generator=generator) / fan_in ** 0.5)
+    return model
+
+
+@pytest.fixture
+def runner_venv():
+    venv = DummyVecEnv([lambda: gym.make("pb_pursuit/Runner-v0", chaser_policy="pid", velocities=True)])
+    yield venv
+    venv.close()
+
+
+@pytest.mark.parametrize("activation", ["silu", "sigmoid", "tanh"])
+def test_export_gives_sb3s_deterministic_actions_on_raw_observations(tmp_path, runner_venv, activation):
+    recipe = load_recipe("smoke")
+    settings = dataclasses_replace(recipe.ppo, activation=activation, net_arch=(64, 64))
+    venv = team_envs.normalized(runner_venv, recipe)
+    rng = np.random.default_rng(1)
+    width = venv.observation_space.shape[0]
+    venv.obs_rms.mean, venv.obs_rms.var = rng.normal(0, 2, width), rng.uniform(0.1, 9, width)
+    model = scrambled(ppo.build_model(settings, venv, seed=0), 3)
+    path = export_sb3(model, tmp_path / "runner.onnx", role="runner", n_chasers=2, frame="yaw", velocities=True,
+                      normalization=team_envs.statistics_of(venv))
+    policy = load(path, role="runner")
+    obs = rng.normal(0, 3, (256, width)).astype(np.float32)
+    expected, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
+    assert np.max(np.abs(policy.act(obs) - expected)) < 1e-5
+    inside = np.abs(expected) < 0.99  # most actions unclipped: the test sees the network, not the clip
+    assert inside.mean() > 0.5 and np.abs(expected).max() > 0.1
+    # the normalisation matters: without it the file would act differently
+    plain = export_sb3(model, tmp_path / "plain.onnx", role="runner", n_chasers=2, frame="yaw", velocities=True)
+    assert np.max(np.abs(load(plain, role="runner").act(obs) - expected)) > 1e-2
+
+
+def dataclasses_replace(settings, **changes):
+    import dataclasses
+
+    return dataclasses.replace(settings, **changes)
+
+
+def test_widening_keeps_the_actions_of_the_runner_trained_alone(runner_venv):
+    recipe = load_recipe("smoke")
+    alone = DummyVecEnv([lambda: gym.make("pb_pursuit/RunnerNav-v0", velocities=True)])
+    try:
+        small = scrambled(ppo.build_model(recipe.ppo, alone, seed=0), 5)
+        wide = ppo.build_model(recipe.ppo, runner_venv, seed=1)
+        index = ppo.input_index(6, 12, history=1, keep=3)
+        np.testing.assert_array_equal(index, [0, 1, 2, 9, 10, 11])
+        ppo.warm_start(wide, small.policy.state_dict(), index)
+        rng = np.random.default_rng(2)
+        full = rng.normal(0, 2, (64, 12)).astype(np.float32)
+        a_wide, _ = wide.predict(full, deterministic=True)
+        a_small, _ = small.predict(full[:, index], deterministic=True)
+        np.testing.assert_allclose(a_wide, a_small, atol=1e-6)
+        # the chaser inputs start at zero weight: changing them changes nothing until the runner learns
+        full[:, 3:9] += 5.0
+        np.testing.assert_allclose(wide.predict(full, deterministic=True)[0], a_small, atol=1e-6)
+    finally:
+        alone.close()
+
+
+def test_input_index_with_history_moves_every_frame():
+    # two frames of [target, velocity] -> two frames of [target, 2 chasers, velocity]
+    np.testing.assert_array_equal(ppo.input_index(12, 24, history=2, keep=3),
+                                  [0, 1, 2, 9, 10, 11, 12, 13, 14, 21, 22, 23])
+    with pytest.raises(ValueError, match="widen"):
+        ppo.input_index(7, 12, history=2, keep=3)

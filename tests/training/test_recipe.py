@@ -1,0 +1,68 @@
+"""Recipes: every shipped one loads; a bad key or value is refused with the file and the key named."""
+import pytest
+
+from pb_pursuit.training.recipe import load_recipe, recipe_names
+
+SHIPPED = ("paper", "quick", "smoke")
+
+
+def test_shipped_recipes_load_and_extend_the_paper_recipe():
+    assert set(SHIPPED) <= set(recipe_names())
+    paper, quick = load_recipe("paper"), load_recipe("quick")
+    assert (paper.ppo.batch_size, paper.ppo.rollout, paper.ppo.n_epochs, paper.ppo.net_arch) == (1024, 10240, 3,
+                                                                                               (512, 512))
+    assert (paper.ppo.clip_range, paper.ppo.gae_lambda, paper.ppo.gamma, paper.ppo.learning_rate) == (0.2, 0.95,
+                                                                                                    0.99, 3e-4)
+    assert (paper.schedule.eta, paper.schedule.k_max, paper.schedule.eval_episodes) == (0.1, 10, 500)
+    # quick overrides only what it names: the rest is the paper's
+    assert quick.ppo.net_arch == (64, 64) and quick.ppo.clip_range == paper.ppo.clip_range
+    assert quick.game_settings == paper.game_settings
+    assert quick.schedule.k_max == 2
+
+
+def write(tmp_path, text, name="r.yaml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("text, named", [
+    ("name: x\nppo: {batch_sise: 64}\n", "ppo.batch_sise"),
+    ("name: x\nppo: {batch_size: 100, n_envs: 2, n_steps: 128}\n", "ppo.batch_size"),
+    ("name: x\nppo: {activation: swish}\n", "ppo.activation"),
+    ("name: x\nppo: {net_arch: [64, 0]}\n", "ppo.net_arch"),
+    ("name: x\nppo: {learning_rate: .nan}\n", "ppo.learning_rate"),
+    ("name: x\nppo: {normalize: 'yes'}\n", "ppo.normalize"),
+    ("name: x\nschedule: {eta: 2}\n", "schedule.eta"),
+    ("name: x\nschedule: {k_max: true}\n", "schedule.k_max"),
+    ("name: x\nschedule: {kind: fixed}\n", "schedule.phases"),
+    ("name: x\nschedule: {kind: fixed, phases: [{team: pilot}]}\n", "schedule.phases[0].team"),
+    ("name: x\nphase: {window: 0}\n", "phase.window"),
+    ("name: x\ngame: {n_chaser: 2}\n", "game.n_chaser"),
+    ("name: x\ngame: {vmax: -1}\n", "vmax"),
+    ("name: x\ngame: {randomization: gale}\n", "randomization"),
+    ("name: x\nshaping: {runner: -1}\n", "shaping.runner"),
+    ("name: x\nschedul: {}\n", "schedul"),
+    ("ppo: {}\n", "name"),
+])
+def test_a_bad_recipe_names_the_file_and_the_key(tmp_path, text, named):
+    path = write(tmp_path, text)
+    with pytest.raises(ValueError) as info:
+        load_recipe(path)
+    assert str(path) in str(info.value) and named in str(info.value)
+
+
+def test_extends_merges_sections_and_refuses_a_circle(tmp_path):
+    write(tmp_path, "extends: b.yaml\nname: a\nppo: {n_epochs: 7}\n", "a.yaml")
+    write(tmp_path, "extends: paper\nname: b\nppo: {n_envs: 2, n_steps: 512}\n", "b.yaml")
+    recipe = load_recipe(tmp_path / "a.yaml")
+    assert (recipe.name, recipe.ppo.n_epochs, recipe.ppo.n_envs, recipe.ppo.net_arch) == ("a", 7, 2, (512, 512))
+    write(tmp_path, "extends: d.yaml\nname: c\n", "c.yaml")
+    write(tmp_path, "extends: c.yaml\nname: d\n", "d.yaml")
+    with pytest.raises(ValueError, match="circle"):
+        load_recipe(tmp_path / "c.yaml")
+
+
+def test_a_recipe_is_a_yaml_file_or_a_shipped_name():
+    with pytest.raises(ValueError, match="paper"):
+        load_recipe("papr")

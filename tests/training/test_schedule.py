@@ -1,0 +1,94 @@
+"""The schedule end to end on the smoke recipe: the phases of Algorithm 1 in order, every file of the run
+directory, policies that fly in `eval`; a run killed with SIGKILL resumes to the same phases."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from pb_pursuit.eval import evaluate
+from pb_pursuit.policies import load
+from pb_pursuit.training.run_dir import RunDirectory, load_episodes
+from pb_pursuit.training.schedule import train
+
+PHASES = ["S0", "S0+", "S1"]
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    return train("smoke", out=tmp_path_factory.mktemp("runs") / "smoke")
+
+
+def test_the_smoke_run_trains_s0_then_the_chasers(smoke_run):
+    manifest = smoke_run.manifest
+    assert [p["phase"] for p in manifest["phases"]] == PHASES
+    assert [p["team"] for p in manifest["phases"]] == ["runner", "runner", "chaser"]
+    s0, widened, s1 = manifest["phases"]
+    recipe = smoke_run.recipe
+    assert s0["steps"] == recipe.schedule.cold_start_steps and s0["n_chasers"] == 0
+    assert s1["steps"] == recipe.phase.max_steps and s1["stop"] == "budget"
+    assert s1["opponent"].endswith("phases/S0+/runner.onnx")  # the chasers meet the runner of S0
+    for record in (s0, s1):
+        assert 0.0 <= record["sr_runner"] <= 1.0 and record["sr_runner"] + record["sr_chaser"] == pytest.approx(1)
+        assert record["eval"]["episodes"] == recipe.schedule.eval_episodes
+    assert manifest["finished"] and manifest["stop"] == "k_max"
+    assert manifest["environment"]["velocities"] is True and manifest["environment"]["dynamics"] == "tello"
+    episodes = load_episodes(smoke_run.phase_dir("S1") / "episodes.npz")
+    assert len(episodes["returns"]) == s1["episodes"] > 0
+    assert not any(smoke_run.root.rglob("checkpoint"))  # finished phases keep no checkpoint
+    assert not any(smoke_run.root.rglob("*.tmp*"))
+
+
+def test_the_run_s_policies_load_by_path_and_fly_in_eval(smoke_run):
+    runner, chaser = smoke_run.root / "runner.onnx", smoke_run.root / "chaser.onnx"
+    assert load(runner, role="runner").velocities and load(chaser, role="chaser").n_chasers == 2
+    result = evaluate(str(runner), str(chaser), episodes=2, scenario="paper-test", velocities=True, max_steps=60)
+    assert result["episodes"] == 2 and sum(result["counts"].values()) == 2
+
+
+def test_resuming_a_finished_run_trains_nothing(smoke_run):
+    before = json.dumps(smoke_run.manifest, sort_keys=True)
+    again = train(resume=smoke_run.root)
+    assert json.dumps(again.manifest, sort_keys=True) == before
+
+
+def test_a_run_killed_mid_phase_resumes_to_the_same_phases(tmp_path):
+    root = tmp_path / "killed"
+    command = [sys.executable, "-m", "pb_pursuit.cli", "train", "--config", "smoke", "--out", str(root)]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:  # kill once S1 has a checkpoint (mid-phase)
+            if (root / "phases" / "S1" / "checkpoint" / "progress.json").is_file() or process.poll() is not None:
+                break
+            time.sleep(0.05)
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait(timeout=30)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    killed = RunDirectory.open(root)
+    assert not killed.manifest["finished"], "the run finished before it could be killed; slow the smoke recipe"
+    assert [p["phase"] for p in killed.manifest["phases"]] == ["S0", "S0+"]
+    s0_policy = (root / "phases" / "S0" / "runner.onnx").read_bytes()
+    resumed = train(resume=root)
+    assert [p["phase"] for p in resumed.manifest["phases"]] == PHASES
+    assert resumed.manifest["phases"][2]["steps"] == resumed.recipe.phase.max_steps
+    assert (root / "phases" / "S0" / "runner.onnx").read_bytes() == s0_policy  # S0 was not trained again
+    assert resumed.manifest["finished"] and load(root / "chaser.onnx", role="chaser").role == "chaser"
+
+
+def test_train_needs_a_recipe_or_a_run(tmp_path):
+    with pytest.raises(ValueError, match="either"):
+        train()
+    with pytest.raises(ValueError, match="not a training run"):
+        train(resume=tmp_path)
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "keep.txt").write_text("data")
+    with pytest.raises(ValueError, match="not empty"):
+        train("smoke", out=tmp_path / "x")
+    assert (tmp_path / "x" / "keep.txt").read_text() == "data"
