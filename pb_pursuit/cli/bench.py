@@ -193,11 +193,74 @@ def register(sub) -> None:
     parser.add_argument("--repeats", type=int, default=3, help="alternating measurements; the best counts")
     parser.add_argument("--episodes", type=int, default=20, help="whole episodes replayed through the game")
     parser.add_argument("--floor", metavar="PATH", help="pybullet_floor.py (default: ../shared/bench/)")
+    parser.add_argument("--training", action="store_true", help="instead: PPO learning vs the raw vectorised env "
+                                                                "with the paper recipe's network, and ONNX latency")
+    parser.add_argument("--rollouts", type=int, default=2, help="--training: rollouts measured per rate")
     add_json_option(parser, "the figures")
     parser.set_defaults(func=run)
 
 
+def run_training_bench(rollouts: int = 2, n_steps: int = 512) -> dict:
+    """The paper recipe's runner training rate against its raw env rate (``n_steps`` per env and rollout, to
+    keep the measurement short), and the onnxruntime latency of one observation: a paper-network export and,
+    where shared/ has them, the authors' released runner."""
+    import tempfile
+
+    import gymnasium
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from pb_pursuit.policies import load
+    from pb_pursuit.policies.files import export_sb3
+    from pb_pursuit.policies.released import find_released
+    from pb_pursuit.training import ppo, throughput
+    from pb_pursuit.training.recipe import load_recipe
+
+    check_count("rollouts", rollouts, minimum=1)
+    recipe = throughput.smaller_rollouts(load_recipe("paper"), n_steps)
+    result = throughput.training_throughput(recipe, "runner", rollouts)
+    venv = DummyVecEnv([lambda: gymnasium.make("pb_pursuit/Runner-v0", velocities=True)])
+    try:
+        model = ppo.build_model(recipe.ppo, venv, seed=0)
+        with tempfile.TemporaryDirectory() as folder:
+            path = export_sb3(model, Path(folder) / "runner.onnx", role="runner", n_chasers=2, frame="yaw",
+                              velocities=True)
+            result["onnx_ms_paper_network"] = round(throughput.onnx_latency_ms(load(path, role="runner")), 4)
+    finally:
+        venv.close()
+    try:
+        released = load(find_released("runner"), role="runner")
+        result["onnx_ms_released_runner"] = round(throughput.onnx_latency_ms(released), 4)
+    except FileNotFoundError:
+        result["onnx_ms_released_runner"] = None
+    return result
+
+
+def _run_training(args) -> int:
+    with progress("raw env, then PPO learning, then ONNX latency", 1) as advance:
+        try:
+            check_outputs(args)
+            result = run_training_bench(args.rollouts)
+            advance()
+        except (FileNotFoundError, ValueError) as exc:
+            return fail(exc)
+    console.print(results_table(f"runner training, paper network {result['net_arch']}, {result['n_envs']} "
+                                f"sub-process envs", [
+        {"what": "raw vectorised env (random actions)", "steps/s or ms": result["raw_env_steps_per_s"],
+         "ratio": 1.0, "target": ""},
+        {"what": "PPO learning in the same env", "steps/s or ms": result["training_steps_per_s"],
+         "ratio": result["training_vs_raw"], "target": ">= 0.6"},
+        {"what": "onnxruntime, one observation, paper network [ms]", "steps/s or ms": result["onnx_ms_paper_network"],
+         "ratio": "", "target": "paper 0.085"},
+        {"what": "onnxruntime, one observation, released runner [ms]",
+         "steps/s or ms": result["onnx_ms_released_runner"] or "not found", "ratio": "", "target": ""},
+    ]))
+    write_result(args, result)
+    return 0
+
+
 def run(args) -> int:
+    if args.training:
+        return _run_training(args)
     with progress("floor vs simulator, then whole episodes", args.repeats + 1) as advance:
         try:
             check_outputs(args)

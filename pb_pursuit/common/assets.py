@@ -15,6 +15,20 @@ def urdf_path(name: str) -> Path:
     return path
 
 
+SHIPPED_POLICIES = ("ams", "ppo", "direct", "cpc-tp")  # trained here, shipped in training/policies/<name>/
+
+
+def shipped_policy_path(name: str, role: str) -> Path:
+    """The ONNX file of the shipped trained policy ``name`` for ``role`` (``training/policies/<name>/<role>.onnx``,
+    installed as package data of ``pb_pursuit.training``); FileNotFoundError when this install has none."""
+    folder = Path(str(resources.files("pb_pursuit.training"))) / "policies" / name
+    path = folder / f"{role}.onnx"
+    if not path.is_file():
+        raise FileNotFoundError(f"no shipped {name!r} {role} policy in this install ({path} is missing); train "
+                                f"one with `pb-pursuit train --config paper` and load its {role}.onnx by path")
+    return path
+
+
 def shared_candidates(relative: str | Path, env_var: str) -> list[Path]:
     """Where something of the workplace's ``shared/`` folder (``relative`` to it) may be, in order: the path in
     $``env_var``, then ``shared/`` in or beside the checkout, then in or beside the working directory."""

@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from pb_pursuit.common.assets import SHIPPED_POLICIES, shipped_policy_path
 from pb_pursuit.common.vocabulary import ROLES
 from pb_pursuit.policies import files as policy_files
 from pb_pursuit.policies.baselines import (
@@ -49,7 +50,8 @@ def load(spec, role: str, n_chasers: int = 2, act_dim: int = 4, vmax: float = 1.
     (3 or 4) actions.
 
     ``spec`` is a built-in name ("random", "pid", "apf", "straight"; ``vmax`` [m/s] scales their velocity,
-    ``seed`` seeds "random"), or a path:
+    ``seed`` seeds "random"), the name of a policy trained and shipped with the package ("ams", "ppo", "direct",
+    "cpc-tp": `pb_pursuit.common.assets.shipped_policy_path`, an ONNX export as below), or a path:
     - ``*.onnx`` exported by this project: run by onnxruntime (one intra-op thread unless
       ``intra_op_threads`` says otherwise); its metadata (`pb_pursuit.policies.files`) must match role,
       n_chasers and act_dim, and gives the frame.
@@ -71,8 +73,11 @@ def load(spec, role: str, n_chasers: int = 2, act_dim: int = 4, vmax: float = 1.
         if role not in BUILT_IN_ROLES[spec]:
             raise ValueError(f"policy {spec!r} plays {BUILT_IN_ROLES[spec]}, not {role!r}")
         return BUILT_IN[spec](role, n_chasers, act_dim=act_dim, vmax=vmax, seed=seed)
+    if isinstance(spec, str) and spec in SHIPPED_POLICIES:
+        spec = shipped_policy_path(spec, role)
     if not isinstance(spec, (str, os.PathLike)) or Path(spec).suffix.lower() not in FILE_SUFFIXES:
-        raise ValueError(f"unknown policy {spec!r}; built in: {sorted(BUILT_IN)}, or a path to a "
+        raise ValueError(f"unknown policy {spec!r}; built in: {sorted(BUILT_IN)}, shipped: {list(SHIPPED_POLICIES)}, "
+                         f"or a path to a "
                          f"{' or '.join(FILE_SUFFIXES)} file")
     path = Path(spec)
     if not path.is_file():

@@ -128,8 +128,8 @@ def test_zip_space_mismatch_raises(trained):
 
 
 def test_bad_specs_raise_clearly(tmp_path, trained):
-    with pytest.raises(ValueError, match=r"unknown policy 'ams'.*\.onnx or \.zip"):
-        policies.load("ams", role="runner")
+    with pytest.raises(ValueError, match=r"unknown policy 'amz'.*\.onnx or \.zip"):
+        policies.load("amz", role="runner")
     with pytest.raises(ValueError, match="unknown policy .*policy.pt"):
         policies.load(tmp_path / "policy.pt", role="runner")
     with pytest.raises(FileNotFoundError, match="nope.onnx"):
