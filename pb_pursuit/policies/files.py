@@ -132,7 +132,8 @@ def export_sb3(model, path, role: str, n_chasers: int, frame: str, velocities: b
     # TorchScript exporter handles these MLPs exactly and only warns that it is legacy
     with torch.no_grad(), warnings.catch_warnings():
         warnings.filterwarnings("ignore", category=DeprecationWarning)
-        warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)  # the distribution's argument checks
+        # the action distribution's argument checks warn while traced (TracerWarning); the graph is exact
+        warnings.filterwarnings("ignore", message="Converting a tensor to a Python boolean")
         torch.onnx.export(_deterministic_actor(policy, _normalizer(normalization, obs_dim)),
                           (torch.zeros(1, obs_dim, device=policy.device),),
                           buffer,  # pyright: ignore[reportArgumentType]  (a file object is accepted)
