@@ -1,4 +1,4 @@
-# `make run`: build .venv and run the main job headless; `make test`: build .venv, lint, then run the test suite.
+# `make run`: build .venv and train the main job headless (the quick recipe); `make test`: build .venv, lint, then run the test suite.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -14,8 +14,10 @@ $(STAMP): pyproject.toml setup.py
 	$(BIN)/pip install --quiet -e '.[dev,train,ray]'
 	touch $(STAMP)
 
+# the main job: AMS-PPO's S0 and first two phases on the quick recipe (resumable: make run again continues it)
 run: $(STAMP)
-	$(BIN)/pb-pursuit demo --out runs/demo
+	if [ -f runs/quick/manifest.json ]; then $(BIN)/pb-pursuit train --resume runs/quick; \
+	else $(BIN)/pb-pursuit train --config quick --out runs/quick; fi
 
 # ruff on the whole tree, pyright on the lower layers (pyproject.toml says which), the layer contract
 lint: $(STAMP)

@@ -11,6 +11,8 @@ or path) and overrides it key by key, so that ``quick`` and ``smoke`` say only h
 - ``schedule``: Algorithm 1 (`ScheduleSettings`): kind, S0's budget, which team goes first, k_max, eta, the
   evaluation, checkpoints.
 - ``phase``: when one phase ends (`PhaseRule`).
+- ``sweep``: ``{"section.key": [values]}``: the recipe is a set of independent runs, one per value (one key
+  only), run side by side by `pb_pursuit.training.sweep`; each variant is checked like a recipe of its own.
 
 Every error names the recipe file and the bad key (``ppo.batch_size``) and says what is accepted; unknown keys
 are refused, since a misspelt key silently left at its default is a run of hours wasted.
@@ -200,6 +202,7 @@ class Recipe:
     ppo: PPOSettings = PPOSettings()
     schedule: ScheduleSettings = ScheduleSettings()
     phase: PhaseRule = PhaseRule()
+    sweep: tuple = ()  # ("section.key", (values...)) or ()
     source: str = ""
 
     @property
@@ -214,12 +217,33 @@ class Recipe:
         data["schedule"]["opponents"] = dict(self.schedule.opponents)
         data["schedule"]["phases"] = [dict(p) for p in self.schedule.phases]
         data["ppo"]["net_arch"] = list(self.ppo.net_arch)
+        data["sweep"] = {self.sweep[0]: list(self.sweep[1])} if self.sweep else {}
         data.pop("source")
         return data
 
+    def variants(self) -> list[tuple[str, Recipe]]:
+        """(label, recipe) of each run of a sweep, e.g. ("n_chasers=3", ...); the recipe itself when it is none."""
+        if not self.sweep:
+            return [(self.name, self)]
+        key, values = self.sweep
+        section, field = key.split(".")
+        data = self.as_dict()
+        data["sweep"] = {}
+        out = []
+        for value in values:
+            variant = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+            variant[section] = {**variant.get(section, {}), field: value}
+            label = f"{field}={value}"
+            variant["name"] = f"{self.name}-{label}"
+            try:
+                out.append((label, from_dict(variant, source=self.source)))
+            except ValueError as exc:
+                raise ValueError(f"sweep {key}={value!r}: {exc}") from None
+        return out
+
 
 SECTIONS = {"shaping": ShapingSettings, "ppo": PPOSettings, "schedule": ScheduleSettings, "phase": PhaseRule}
-TOP_KEYS = ("name", "description", "seed", "extends", "game") + tuple(SECTIONS)
+TOP_KEYS = ("name", "description", "seed", "extends", "game", "sweep") + tuple(SECTIONS)
 
 
 def load_recipe(spec) -> Recipe:
@@ -292,8 +316,25 @@ def from_dict(data: dict, source: str = "") -> Recipe:
     if not isinstance(game, dict):
         raise ValueError(f"game must be a mapping, got {excerpt(game)}")
     _check_game(game)
-    return Recipe(name=data["name"], description=data.get("description", ""), seed=seed,
-                  game=tuple(sorted(game.items())), source=source, **sections)
+    recipe = Recipe(name=data["name"], description=data.get("description", ""), seed=seed,
+                    game=tuple(sorted(game.items())), sweep=_sweep(data.get("sweep") or {}), source=source,
+                    **sections)
+    recipe.variants()  # every run of a sweep is checked now, not when its turn comes
+    return recipe
+
+
+def _sweep(sweep) -> tuple:
+    if not isinstance(sweep, dict) or len(sweep) > 1:
+        raise ValueError(f"sweep must map one 'section.key' to a list of values, got {excerpt(sweep)}")
+    if not sweep:
+        return ()
+    (key, values), = sweep.items()
+    sections = ("game",) + tuple(SECTIONS)
+    if not isinstance(key, str) or key.count(".") != 1 or key.split(".")[0] not in sections:
+        raise ValueError(f"sweep key must be 'section.key' with a section of {list(sections)}, got {excerpt(key)}")
+    if not isinstance(values, list) or not values or len(set(map(repr, values))) != len(values):
+        raise ValueError(f"sweep {key} must list distinct values, got {excerpt(values)}")
+    return key, tuple(values)
 
 
 def _check_game(game: dict) -> None:

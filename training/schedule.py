@@ -44,16 +44,22 @@ def train(config=None, out=None, resume=None, progress=None, workers: int | None
     if (config is None) == (resume is None):
         raise ValueError("give either a recipe (config) and out, or resume=RUN_DIR")
     if resume is not None:
-        run = RunDirectory.open(resume)
-        recipe = run.recipe
-    else:
-        if out is None:
-            raise ValueError("out (the new run directory) is needed with a recipe")
-        recipe = load_recipe(config)
-        run = RunDirectory.create(out, recipe, environment=_environment(recipe))
+        return train_recipe(RunDirectory.open(resume).recipe, resume, True, progress, workers)
+    if out is None:
+        raise ValueError("out (the new run directory) is needed with a recipe")
+    recipe = load_recipe(config)
+    if recipe.sweep:
+        raise ValueError(f"recipe {recipe.name!r} is a sweep of {recipe.sweep[0]}: run it with "
+                         f"pb_pursuit.training.sweep.run_sweep (pb-pursuit train --config does)")
+    return train_recipe(recipe, out, False, progress, workers)
+
+
+def train_recipe(recipe: Recipe, out, resume: bool = False, progress=None, workers: int | None = None):
+    """`train` for a checked `Recipe`: a new run in ``out``, or (``resume``) the continuation of the run there."""
+    run = RunDirectory.open(out) if resume else RunDirectory.create(out, recipe, environment=_environment(recipe))
     previous = signal.signal(signal.SIGTERM, _interrupt) if _main_thread() else None
     try:
-        _schedule(run, recipe, progress, workers)
+        _schedule(run, run.recipe, progress, workers)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

@@ -17,7 +17,11 @@ def register(sub) -> None:
                                                            "ppo_vs_pid, cpc_tp) or a recipe YAML path")
     source.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
     parser.add_argument("--out", metavar="DIR", help="the new run directory (with --config; default runs/RECIPE)")
-    parser.add_argument("--workers", type=int, help="processes for the evaluations (default: every core)")
+    parser.add_argument("--workers", type=int, help="processes for the evaluations (default: every core); for a "
+                                                    "sweep, the runs trained side by side (default 1)")
+    parser.add_argument("--backend", default="local", choices=("local", "ray"), help="a sweep's runs on this "
+                                                                                    "machine or on Ray")
+    parser.add_argument("--ray-address", help="the Ray cluster (default: $RAY_ADDRESS, else a local Ray)")
     parser.set_defaults(func=run)
 
 
@@ -40,12 +44,23 @@ class _PhaseBars:
         self.bar.update(self.tasks[phase], completed=min(done, budget))
 
 
+def _sweep(args, out) -> int:
+    from pb_pursuit.training.sweep import run_sweep
+
+    with console.status("training the sweep's runs (each writes its own report)"):
+        results = run_sweep(args.config, out=out if args.config else None, resume=args.resume,
+                            workers=args.workers or 1, backend=args.backend, ray_address=args.ray_address)
+    console.print(results_table("sweep", [{"run": label, **summary} for label, summary in results.items()]))
+    return 0
+
+
 def run(args) -> int:
     from pathlib import Path
 
     from pb_pursuit.training.recipe import load_recipe
     from pb_pursuit.training.report import phase_rows, write_report
     from pb_pursuit.training.schedule import train
+    from pb_pursuit.training.sweep import SWEEP
 
     try:
         if args.resume is not None and args.out is not None:
@@ -53,8 +68,11 @@ def run(args) -> int:
         if args.workers is not None and args.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {args.workers}")
         out = args.out
-        if args.config is not None and out is None:
-            out = str(Path("runs") / load_recipe(args.config).name)
+        recipe = load_recipe(args.config) if args.config is not None else None
+        if recipe is not None and out is None:
+            out = str(Path("runs") / recipe.name)
+        if (recipe is not None and recipe.sweep) or (args.resume and (Path(args.resume) / SWEEP).is_file()):
+            return _sweep(args, out)
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), _RateColumn(),
                       TimeRemainingColumn(), console=console, transient=True) as bar:
             directory = train(args.config, out=out, resume=args.resume, progress=_PhaseBars(bar),
