@@ -129,6 +129,7 @@ def _team_venv(recipe, phase: Phase, seed: int):
 def _learner(run, recipe, phase: Phase, venv, checkpoint: Path | None, seed: int):
     """The phase's learner and its (normalised) env: from the checkpoint, warm-started from the team's last
     phase (widened when the observation grew), or fresh."""
+    ppo.use_threads(recipe.ppo)
     if checkpoint is not None:
         venv = team_envs.normalized(venv, recipe, load_statistics(checkpoint / STATISTICS))
         model = _load(recipe, checkpoint / MODEL, venv)

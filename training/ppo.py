@@ -26,8 +26,16 @@ def learning_rate(settings: PPOSettings):
     return linear
 
 
+def use_threads(settings: PPOSettings) -> None:
+    """Give the learner's torch ``torch_threads`` intra-op threads. One by default: a rollout's forward passes
+    are batches of a few observations, and with the env processes busy on every core, torch's worker threads
+    spin against them (docs/training.md, Throughput, has the measurement)."""
+    torch.set_num_threads(settings.torch_threads)
+
+
 def build_model(settings: PPOSettings, venv, seed: int, tensorboard_log: str | None = None):
     """A fresh PPO (or RecurrentPPO) learner for ``venv`` with the recipe's hyperparameters."""
+    use_threads(settings)
     policy_kwargs = {"net_arch": {"pi": list(settings.net_arch), "vf": list(settings.net_arch)},
                      "activation_fn": ACTIVATION_MODULES[settings.activation],
                      "log_std_init": settings.log_std_init}

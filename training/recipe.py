@@ -96,6 +96,7 @@ class PPOSettings:
     recurrent: bool = False
     lstm_hidden: int = 128
     device: str = "cpu"
+    torch_threads: int = 1  # the learner's; the env processes use the cores, and spinning threads cost more
 
     def check(self, at):
         check_count(f"{at}.n_envs", self.n_envs, minimum=1, maximum=256)
@@ -117,6 +118,7 @@ class PPOSettings:
         check_switch(f"{at}.recurrent", self.recurrent)
         check_count(f"{at}.lstm_hidden", self.lstm_hidden, minimum=1, maximum=4096)
         check_choice(f"{at}.device", self.device, ("cpu", "cuda", "auto"))
+        check_count(f"{at}.torch_threads", self.torch_threads, minimum=1, maximum=256)
         rollout = self.n_envs * self.n_steps
         if rollout % self.batch_size:
             raise ValueError(f"{at}.batch_size ({self.batch_size}) must divide the rollout, n_envs x n_steps = "
