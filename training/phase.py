@@ -16,7 +16,6 @@ from pathlib import Path
 from stable_baselines3.common.callbacks import BaseCallback
 
 from pb_pursuit.common.atomic_write import atomic_path, write_json
-from pb_pursuit.policies.files import export_sb3
 from pb_pursuit.training import ppo, team_envs
 from pb_pursuit.training.recipe import Recipe
 from pb_pursuit.training.run_dir import (
@@ -106,7 +105,7 @@ def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_p
         _save_learner(folder, model, venv)
         statistics = team_envs.statistics_of(venv)
         contract = _contract(recipe, phase)
-        export_sb3(model, folder / f"{phase.team}.onnx", normalization=statistics, **contract)
+        ppo.export_policy(model, folder / f"{phase.team}.onnx", statistics, **contract)
         save_episodes(folder / EPISODES, **episodes)
     finally:
         venv.close()

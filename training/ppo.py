@@ -54,6 +54,16 @@ def build_model(settings: PPOSettings, venv, seed: int, tensorboard_log: str | N
     return PPO("MlpPolicy", venv, policy_kwargs=policy_kwargs, **common)
 
 
+def export_policy(model, path, normalization: dict | None, **contract):
+    """The learner's deterministic actor as ONNX (raw observations in): an LSTM one with its state in and out
+    (`pb_pursuit.policies.recurrent`), else `pb_pursuit.policies.files.export_sb3`."""
+    from pb_pursuit.policies.files import export_sb3
+    from pb_pursuit.policies.recurrent import export_recurrent_sb3
+
+    export = export_recurrent_sb3 if hasattr(model.policy, "lstm_actor") else export_sb3
+    return export(model, path, normalization=normalization, **contract)
+
+
 def input_index(old_width: int, new_width: int, history: int, keep: int) -> np.ndarray:
     """Where each input of an observation ``old_width`` wide lands in one ``new_width`` wide, when every one
     of the ``history`` frames grew in the middle: its first ``keep`` entries (the target) stay first, the

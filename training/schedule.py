@@ -169,8 +169,6 @@ def _widen_cold_start(run: RunDirectory, recipe: Recipe, n_chasers: int) -> None
     widened, the chaser inputs at zero weight, so that it flies exactly as S0 did until it learns to see them."""
     if run.finished("S0+") is not None or n_chasers == 0:
         return
-    from pb_pursuit.policies.files import export_sb3
-
     source, folder = run.phase_dir("S0"), run.phase_dir("S0+")
     venv = team_envs.runner_venv(recipe, "random", n_chasers, recipe.seed)
     try:
@@ -188,9 +186,9 @@ def _widen_cold_start(run: RunDirectory, recipe: Recipe, n_chasers: int) -> None
             model.save(handle)
         save_statistics(folder / STATISTICS, statistics)
         settings = recipe.game_settings
-        export_sb3(model, folder / "runner.onnx", role="runner", n_chasers=n_chasers,
-                   frame=settings.get("frame", "yaw"), velocities=bool(settings.get("velocities", False)),
-                   history=int(settings.get("history", 1)), normalization=statistics)
+        ppo.export_policy(model, folder / "runner.onnx", statistics, role="runner", n_chasers=n_chasers,
+                          frame=settings.get("frame", "yaw"), velocities=bool(settings.get("velocities", False)),
+                          history=int(settings.get("history", 1)))
     finally:
         venv.close()
     s0 = run.finished("S0")

@@ -10,6 +10,7 @@ of workers; resuming a sweep resumes every variant (finished ones do nothing).
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -62,7 +63,10 @@ def run_sweep(config=None, out=None, resume=None, workers: int = 1, backend: str
     elif workers == 1:
         results = [_train_variant(*job) for job in jobs]
     else:
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:  # non-daemonic: envs fork below
+        # spawned, not forked: a forked worker would inherit this process's forkserver, which is not its child;
+        # the workers are not daemons, so each run can start its own env processes
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context) as pool:
             results = list(pool.map(_train_variant, *zip(*jobs)))
     return {label: result for (label, _), result in zip(variants, results)}
 

@@ -61,6 +61,8 @@ class Pilot:
         self._frame = np.empty((config.n_drones, self._layout.width))  # the newest frames, rewritten each call
         self._history = game.FrameHistory(config.n_drones, config.history, self._layout.width, dtype=float)
         self._rows = {agent: k for k, agent in enumerate(env.possible_agents)}
+        # a recurrent policy (`pb_pursuit.policies.recurrent`) keeps a state per drone, zeroed at reset
+        self._state = policy.initial_state(config.n_drones) if getattr(policy, "state_size", 0) else None
 
     def seed(self, seed: int, stream: int = 2) -> None:
         """Seed this pilot's generator: key [seed, stream], apart from the env's spawns (key seed) and its
@@ -68,8 +70,10 @@ class Pilot:
         self.rng = np.random.default_rng([seed, stream])
 
     def reset(self) -> None:
-        """A new episode: the next observation starts a fresh history."""
+        """A new episode: the next observation starts a fresh history (and a recurrent policy a fresh state)."""
         self._history.reset()
+        if self._state is not None:
+            self._state[:] = 0.0
 
     def actions(self, agents) -> dict:
         """{agent: action} for ``agents`` from the env's current state."""
@@ -84,4 +88,7 @@ class Pilot:
             obs = self._history.frames[rows, :, :self._width].reshape(len(rows), -1)
         if self.rng is not None and hasattr(self.policy, "rng"):
             self.policy.rng = self.rng
+        if self._state is not None:
+            actions, self._state[:, :, rows] = self.policy.step(obs, self._state[:, :, rows])
+            return dict(zip(agents, actions))
         return dict(zip(agents, self.policy.act(obs)))

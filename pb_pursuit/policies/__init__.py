@@ -33,6 +33,7 @@ from pb_pursuit.policies.baselines import (
     RandomPolicy,
     StraightRunner,
 )
+from pb_pursuit.policies.recurrent import RecurrentOnnxPolicy, recurrent_size
 from pb_pursuit.policies.released import ReleasedPolicy, is_ml_agents
 
 __all__ = ["BUILT_IN", "BUILT_IN_ROLES", "APFRunner", "PIDChaser", "Policy", "RandomPolicy", "ReleasedPolicy",
@@ -54,7 +55,8 @@ def load(spec, role: str, n_chasers: int = 2, act_dim: int = 4, vmax: float = 1.
     "cpc-tp": `pb_pursuit.common.assets.shipped_policy_path`, an ONNX export as below), or a path:
     - ``*.onnx`` exported by this project: run by onnxruntime (one intra-op thread unless
       ``intra_op_threads`` says otherwise); its metadata (`pb_pursuit.policies.files`) must match role,
-      n_chasers and act_dim, and gives the frame.
+      n_chasers and act_dim, and gives the frame. A recurrent export (``pb_pursuit.recurrent`` in its
+      metadata) is a `pb_pursuit.policies.recurrent.RecurrentOnnxPolicy`, stepped with its LSTM state.
     - ``*.onnx`` exported by Unity ML-Agents (input obs_0, output continuous_actions), i.e. the AMS-DRL
       authors' released policies: wrapped by `pb_pursuit.policies.released.ReleasedPolicy` (options ``axes``,
       ``deterministic``; ``seed`` seeds its action noise); n_chasers must be 2.
@@ -105,4 +107,6 @@ def _load_file(path: Path, role: str, n_chasers: int, act_dim: int, seed, option
         return policy_files.SB3Policy(path, role, n_chasers, act_dim, **options)
     if kind == "released":
         return ReleasedPolicy(path, role, n_chasers, act_dim, seed=seed, model=model, **options)
+    if recurrent_size(model):
+        return RecurrentOnnxPolicy(path, model, role, n_chasers, act_dim, **options)
     return policy_files.OnnxPolicy(path, model, role, n_chasers, act_dim, **options)

@@ -84,3 +84,37 @@ def test_input_index_with_history_moves_every_frame():
                                   [0, 1, 2, 9, 10, 11, 12, 13, 14, 21, 22, 23])
     with pytest.raises(ValueError, match="widen"):
         ppo.input_index(7, 12, history=2, keep=3)
+
+
+def test_a_recurrent_export_carries_the_lstm_state_like_recurrent_ppo(tmp_path):
+    from pb_pursuit.policies.recurrent import RecurrentOnnxPolicy
+
+    recipe = load_recipe("smoke")
+    settings = dataclasses_replace(recipe.ppo, recurrent=True, lstm_hidden=32, net_arch=(32, 32))
+    venv = team_envs.normalized(DummyVecEnv([lambda: gym.make("pb_pursuit/Runner-v0", history=3)]), recipe)
+    try:
+        rng = np.random.default_rng(4)
+        width = venv.observation_space.shape[0]
+        venv.obs_rms.mean, venv.obs_rms.var = rng.normal(0, 1, width), rng.uniform(0.5, 4, width)
+        model = scrambled(ppo.build_model(settings, venv, seed=0), 6)
+        path = ppo.export_policy(model, tmp_path / "runner.onnx", team_envs.statistics_of(venv), role="runner",
+                                 n_chasers=2, frame="yaw", history=3)
+        policy = load(path, role="runner")
+        assert isinstance(policy, RecurrentOnnxPolicy) and policy.state_size == 32
+        batch = 8
+        state, sb3_state = policy.initial_state(batch), None
+        starts = np.ones(batch, dtype=bool)
+        for _ in range(6):  # a sequence: the state must carry over, or later steps differ
+            obs = rng.normal(0, 2, (batch, width)).astype(np.float32)
+            expected, sb3_state = model.predict(venv.normalize_obs(obs), state=sb3_state, episode_start=starts,
+                                                deterministic=True)
+            actions, state = policy.step(obs, state)
+            starts[:] = False
+            assert np.max(np.abs(actions - expected)) < 1e-5
+            np.testing.assert_allclose(state[0], sb3_state[0], atol=1e-5)
+        fresh, _ = policy.step(obs, policy.initial_state(batch))
+        assert np.max(np.abs(fresh - actions)) > 1e-3  # the state matters
+        with pytest.raises(TypeError, match="recurrent"):
+            policy.act(obs)
+    finally:
+        venv.close()

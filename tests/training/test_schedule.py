@@ -92,3 +92,20 @@ def test_train_needs_a_recipe_or_a_run(tmp_path):
     with pytest.raises(ValueError, match="not empty"):
         train("smoke", out=tmp_path / "x")
     assert (tmp_path / "x" / "keep.txt").read_text() == "data"
+
+
+def test_a_recurrent_fixed_schedule_trains_and_its_lstm_policies_fly(tmp_path):
+    recipe = tmp_path / "tiny_cpc.yaml"
+    recipe.write_text("extends: cpc_tp\nname: tiny_cpc\ngame: {max_steps: 60, history: 3, randomization: none,"
+                      " latency: none}\nppo: {n_envs: 2, n_steps: 64, batch_size: 64, n_epochs: 1, lstm_hidden: 8,"
+                      " net_arch: [8]}\nschedule: {cold_start_steps: 128, eval_episodes: 2, eval_scenario: random,"
+                      " checkpoint_steps: 128}\nphase: {max_steps: 256}\n")
+    run = train(recipe, out=tmp_path / "run")
+    phases = run.manifest["phases"]
+    assert [(p["phase"], p["team"], p["opponent"]) for p in phases] == [
+        ("S0", "runner", None), ("S0+", "runner", None), ("S1", "chaser", "straight"), ("S2", "runner", "pid")]
+    runner, chaser = load(run.root / "runner.onnx", role="runner"), load(run.root / "chaser.onnx", role="chaser")
+    assert runner.state_size == chaser.state_size == 8 and runner.history == 3
+    result = evaluate(str(run.root / "runner.onnx"), str(run.root / "chaser.onnx"), episodes=2, history=3,
+                      max_steps=40)
+    assert sum(result["counts"].values()) == 2
