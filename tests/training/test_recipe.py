@@ -9,7 +9,7 @@ SHIPPED = ("paper", "quick", "smoke")
 def test_shipped_recipes_load_and_extend_the_paper_recipe():
     assert set(SHIPPED) <= set(recipe_names())
     paper, quick = load_recipe("paper"), load_recipe("quick")
-    assert (paper.ppo.batch_size, paper.ppo.rollout, paper.ppo.n_epochs, paper.ppo.net_arch) == (1024, 10240, 3,
+    assert (paper.ppo.batch_size, paper.ppo.rollout, paper.ppo.n_epochs, paper.ppo.net_arch) == (1024, 10240, 10,
                                                                                                (512, 512))
     assert (paper.ppo.clip_range, paper.ppo.gae_lambda, paper.ppo.gamma, paper.ppo.learning_rate) == (0.2, 0.95,
                                                                                                     0.99, 3e-4)

@@ -26,7 +26,7 @@ ppo:
   n_envs: 4
   n_steps: 2560             # buffer 10240 = 4 envs x 2560
   batch_size: 1024
-  n_epochs: 3
+  n_epochs: 10              # paper 3: with 3, S0 had reached in 13 of its last 200 training episodes at 512k steps
   learning_rate: 3.0e-4
   lr_schedule: linear
   ent_coef: 0.0             # paper 0.01: with it the runner's action noise grows and S0 does not learn

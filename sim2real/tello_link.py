@@ -1,0 +1,283 @@
+"""`TelloLink`: one Tello EDU over the SDK 2.0 UDP protocol (`pb_pursuit.sim2real.protocol`), made safe to fly.
+
+    link = TelloLink("192.168.10.1")      # or the twin's 127.0.0.x address
+    link.connect()                        # "command" with retries; starts the state receiver and the watchdog
+    link.takeoff()
+    link.send_velocity(0.5, 0.0, 0.0, 0.0)   # body FLU m/s, rad/s -> "rc" sticks, fire-and-forget
+    print(link.state)                     # the latest state string, parsed, with its receive time
+    link.land(); link.close()
+
+- The command socket binds an ephemeral local port, so any number of links and processes share a machine; the
+  drone answers to it. Replies from any other address are ignored: a link talks only to the drone it was given.
+- A reply is matched to its command: replies still queued (late or duplicated datagrams) are discarded before a
+  command is sent; control commands wait for "ok" (takeoff and land for seconds) and raise `TelloError` on
+  "error" or silence; ``rc`` is never answered and is sent at most ``max_rc_hz`` times a second.
+- The state port is shared by every drone (8890 on a real network): one `StateReceiver` per port and process
+  demultiplexes the datagrams by source address, so each link reads its own drone's state.
+- Safety: a watchdog sends ``rc 0 0 0 0`` (hover) when no velocity has come for ``watchdog_s``; a keepalive
+  sends ``command`` when the link has been quiet for ``keepalive_s`` (a Tello lands itself after 15 s without
+  a command); `emergency` stops the motors; leaving a ``with TelloLink(...)`` block lands a flying drone.
+"""
+from __future__ import annotations
+
+import logging
+import socket
+import threading
+import time
+
+from pb_pursuit.common.checks import check_count, check_positive
+from pb_pursuit.sim2real import protocol
+
+log = logging.getLogger(__name__)
+CONTROL_TIMEOUTS = {"takeoff": 20.0, "land": 20.0}  # seconds; other commands: ``timeout_s``
+
+
+class TelloError(RuntimeError):
+    """A Tello refused a command ("error ...") or did not answer it."""
+
+
+class StateReceiver:
+    """The state datagrams arriving on one UDP port, kept per source address (the latest parsed state and its
+    receive time) for every link of this process that listens on that port. Get one with `acquire`."""
+
+    _shared: dict = {}
+    _lock = threading.Lock()
+
+    def __init__(self, host: str, port: int):
+        self.address = (host, port)
+        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.socket.bind(self.address)
+        self.socket.settimeout(0.2)
+        self.states: dict[str, dict] = {}
+        self.parse_errors: dict[str, int] = {}
+        self.users = 0
+        self._running = True
+        self._thread = threading.Thread(target=self._receive, name=f"tello-state-{port}", daemon=True)
+        self._thread.start()
+
+    @classmethod
+    def acquire(cls, host: str, port: int) -> StateReceiver:
+        with cls._lock:
+            receiver = cls._shared.get((host, port))
+            if receiver is None:
+                receiver = cls._shared[(host, port)] = cls(host, port)
+            receiver.users += 1
+            return receiver
+
+    def release(self) -> None:
+        with self._lock:
+            self.users -= 1
+            if self.users > 0:
+                return
+            self._shared.pop(self.address, None)
+        self._running = False
+        self._thread.join(timeout=1.0)
+        self.socket.close()
+
+    def _receive(self) -> None:
+        while self._running:
+            try:
+                data, (source, _) = self.socket.recvfrom(protocol.MAX_STATE_BYTES + 1)
+            except (TimeoutError, socket.timeout):
+                continue
+            except OSError:
+                return
+            fields, errors = protocol.parse_state(data.decode("ascii", errors="replace"))
+            if errors:
+                self.parse_errors[source] = self.parse_errors.get(source, 0) + errors
+            if fields:
+                fields["received"] = time.monotonic()
+                self.states[source] = fields
+
+    def state_of(self, ip: str) -> dict:
+        return dict(self.states.get(ip, {}))
+
+
+class TelloLink:
+    """One drone (module docstring). Arguments: the drone's ``ip``, its ``cmd_port`` and the ``state_port`` its
+    state arrives on; ``rc_full_scale`` [m/s] and ``yaw_full_scale`` [rad/s], the speeds of a full stick;
+    ``watchdog_s``, ``keepalive_s``; ``timeout_s`` and ``retries`` for commands; ``max_rc_hz``;
+    ``local_ip`` the address to bind (all interfaces by default; the twin's tests use loopback)."""
+
+    def __init__(self, ip: str, cmd_port: int = 8889, state_port: int = 8890, rc_full_scale: float = 2.0,
+                 yaw_full_scale: float = 1.75, watchdog_s: float = 0.3, keepalive_s: float = 10.0,
+                 timeout_s: float = 1.0, retries: int = 3, max_rc_hz: float = 100.0, local_ip: str = ""):
+        socket.inet_aton(ip)  # OSError for a malformed address, before anything is opened
+        self.ip, self.cmd_port, self.state_port = ip, check_count("cmd_port", cmd_port, 1, 65535), \
+            check_count("state_port", state_port, 1, 65535)
+        self.rc_full_scale = check_positive("rc_full_scale [m/s]", rc_full_scale)
+        self.yaw_full_scale = check_positive("yaw_full_scale [rad/s]", yaw_full_scale)
+        self.watchdog_s = check_positive("watchdog_s", watchdog_s)
+        self.keepalive_s = check_positive("keepalive_s", keepalive_s)
+        self.timeout_s = check_positive("timeout_s", timeout_s)
+        self.retries = check_count("retries", retries, minimum=1)
+        self.min_rc_interval = 1.0 / check_positive("max_rc_hz", max_rc_hz)
+        self.local_ip = local_ip
+        self.flying = False
+        self.sticks_sent = (0, 0, 0, 0)
+        self._socket: socket.socket | None = None
+        self._receiver: StateReceiver | None = None
+        self._command_lock = threading.Lock()
+        self._last_velocity = 0.0
+        self._last_rc = 0.0
+        self._last_command = 0.0
+        self._running = False
+        self._guard: threading.Thread | None = None
+
+    # ------------------------------------------------------------------ connection
+    def connect(self) -> None:
+        """Open the sockets, enter SDK mode (``command``, with retries) and start the watchdog."""
+        if self._socket is not None:
+            return
+        self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._socket.bind((self.local_ip, 0))
+        try:
+            self._receiver = StateReceiver.acquire(self.local_ip, self.state_port)
+            self._control("command")
+        except BaseException:
+            self.close()
+            raise
+        self._running = True
+        self._guard = threading.Thread(target=self._watch, name=f"tello-guard-{self.ip}", daemon=True)
+        self._guard.start()
+
+    def close(self) -> None:
+        """Stop the watchdog and close the sockets (a flying drone should be landed first: see `__exit__`)."""
+        self._running = False
+        if self._guard is not None:
+            self._guard.join(timeout=1.0)
+            self._guard = None
+        if self._receiver is not None:
+            self._receiver.release()
+            self._receiver = None
+        if self._socket is not None:
+            self._socket.close()
+            self._socket = None
+
+    def __enter__(self) -> TelloLink:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            if self.flying:
+                self.land()
+        finally:
+            self.close()
+
+    # ------------------------------------------------------------------ commands
+    def takeoff(self) -> None:
+        self._control("takeoff")
+        self.flying = True
+
+    def land(self) -> None:
+        self._send_rc((0, 0, 0, 0))
+        self._control("land")
+        self.flying = False
+
+    def emergency(self) -> None:
+        """Stop the motors at once (the drone falls): sent without waiting, twice, for a lossy link."""
+        for _ in range(2):
+            self._send(b"emergency")
+        self.flying = False
+
+    def stop(self) -> None:
+        """Hover where it is."""
+        self._control("stop")
+
+    def send_velocity(self, vx: float, vy: float, vz: float, yaw_rate: float) -> tuple[int, int, int, int]:
+        """Fly at body FLU velocities [m/s] and yaw rate [rad/s] (as sticks; ValueError for NaN or inf, and
+        nothing is sent); returns the sticks. Calls faster than ``max_rc_hz`` keep the watchdog fed but send
+        nothing new."""
+        values = protocol.sticks(vx, vy, vz, yaw_rate, self.rc_full_scale, self.yaw_full_scale)
+        self._last_velocity = time.monotonic()
+        self._send_rc(values)
+        return values
+
+    def query(self, command: str) -> str:
+        """A read command ("battery?", "sdk?", ...): its answer as text; TelloError on silence."""
+        if not command.endswith("?"):
+            raise ValueError(f"a query ends with '?', got {command!r}; use the control methods for commands")
+        return self._exchange(command, self.timeout_s)
+
+    @property
+    def state(self) -> dict:
+        """The drone's latest state (protocol field names and units) with ``received`` (time.monotonic), or {}."""
+        return {} if self._receiver is None else self._receiver.state_of(self.ip)
+
+    @property
+    def parse_errors(self) -> int:
+        return 0 if self._receiver is None else self._receiver.parse_errors.get(self.ip, 0)
+
+    # ------------------------------------------------------------------ wire
+    def _require_socket(self) -> socket.socket:
+        if self._socket is None:
+            raise RuntimeError(f"TelloLink({self.ip!r}) is not connected: call connect() first")
+        return self._socket
+
+    def _send(self, data: bytes) -> None:
+        self._require_socket().sendto(data, (self.ip, self.cmd_port))
+        self._last_command = time.monotonic()
+
+    def _send_rc(self, values) -> None:
+        now = time.monotonic()
+        if values == self.sticks_sent and now - self._last_rc < self.min_rc_interval:
+            return
+        if now - self._last_rc < self.min_rc_interval and values != (0, 0, 0, 0):
+            return
+        self._send(protocol.rc_command(*values))
+        self.sticks_sent, self._last_rc = tuple(values), now
+
+    def _control(self, command: str) -> None:
+        answer = self._exchange(command, CONTROL_TIMEOUTS.get(command, self.timeout_s))
+        if answer.lower() != "ok":
+            raise TelloError(f"Tello {self.ip} answered {answer!r} to {command!r}")
+
+    def _exchange(self, command: str, timeout: float) -> str:
+        """Send ``command`` and return the drone's answer, retrying on silence; stale replies are dropped."""
+        sock = self._require_socket()
+        with self._command_lock:
+            for attempt in range(self.retries):
+                self._drain(sock)
+                self._send(command.encode("ascii"))
+                deadline = time.monotonic() + timeout
+                while (left := deadline - time.monotonic()) > 0:
+                    sock.settimeout(left)
+                    try:
+                        data, source = sock.recvfrom(1024)
+                    except (TimeoutError, socket.timeout):
+                        break
+                    if source != (self.ip, self.cmd_port):
+                        continue  # not our drone
+                    return data.decode("ascii", errors="replace").strip()
+                log.warning("Tello %s: no answer to %r (try %d of %d)", self.ip, command, attempt + 1, self.retries)
+        raise TelloError(f"Tello {self.ip} did not answer {command!r} ({self.retries} tries, {timeout} s each)")
+
+    @staticmethod
+    def _drain(sock: socket.socket) -> None:
+        sock.setblocking(False)
+        try:
+            while True:
+                sock.recvfrom(1024)
+        except (BlockingIOError, OSError):
+            pass
+        finally:
+            sock.setblocking(True)
+
+    def _watch(self) -> None:
+        """The watchdog (hover when velocities stop) and the keepalive (a command when the link is quiet)."""
+        while self._running:
+            time.sleep(min(0.05, self.watchdog_s / 3))
+            now = time.monotonic()
+            try:
+                if self.flying and self.sticks_sent != (0, 0, 0, 0) and now - self._last_velocity > self.watchdog_s:
+                    log.warning("Tello %s: no velocity for %.2f s, hovering", self.ip, now - self._last_velocity)
+                    self._send_rc((0, 0, 0, 0))
+                if now - self._last_command > self.keepalive_s and self._command_lock.acquire(blocking=False):
+                    try:
+                        self._send(b"command")
+                    finally:
+                        self._command_lock.release()
+            except OSError:
+                return

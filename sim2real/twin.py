@@ -1,0 +1,279 @@
+"""The digital twin: simulated Tellos that speak the real SDK 2.0 protocol over real UDP sockets, and the
+motion capture of the same simulator, so that unchanged flight code (`TelloLink`, the flight-day runner, any
+SDK 2.0 client) flies against the simulator.
+
+    with TelloTwin(n_drones=3) as twin:          # drones at 127.0.0.2, .3, .4, port 8889
+        link = TelloLink(twin.addresses[0], state_port=twin.state_port, local_ip="127.0.0.1")
+        ...                                      # twin.poses(): the mocap frame of every drone
+
+Each drone is one UDP endpoint on its own loopback address (127.0.0.x: the same port on every drone, as on a
+flight floor). It answers ``command``, ``takeoff``, ``land``, ``emergency``, ``stop``, ``streamon``,
+``streamoff`` with "ok", the read commands ``battery?``, ``speed?``, ``time?``, ``height?``, ``temp?``,
+``attitude?``, ``baro?``, ``tof?``, ``wifi?``, ``sdk?``, ``sn?`` with their values, ``rc a b c d`` with
+nothing, anything else with "error"; and it sends its state string 10 times a second to port ``state_port``
+of the last client that sent ``command``. Sticks become body velocities through
+`pb_pursuit.sim2real.protocol.velocities_from_sticks`, reach the simulated drone after ``latency_s`` and are
+flown by the Simulator's Tello-like onboard controller, in real time. ``takeoff`` climbs to 0.8 m and answers
+once there; ``land`` descends and answers on the floor; a landed drone or one whose motors were stopped is
+held on the floor. Faults for tests: ``loss`` (the fraction of datagrams dropped each way, seeded) and
+`silence` (a drone stops answering).
+
+This module is the only part of the sim2real package that imports the simulator (PyBullet).
+"""
+from __future__ import annotations
+
+import collections
+import logging
+import select
+import socket
+import threading
+import time
+
+import numpy as np
+
+from pb_pursuit.common.checks import check_count, check_positive
+from pb_pursuit.sim2real import protocol
+
+log = logging.getLogger(__name__)
+TAKEOFF_HEIGHT = 0.8  # m, the SDK's takeoff height
+CLIMB_SPEED, SINK_SPEED = 0.6, 0.4  # m/s
+REST_HEIGHT = 0.1  # m: a parked drone's centre (its collider clear of the floor at reset)
+STATE_HZ = 10.0
+
+
+class _Drone:
+    def __init__(self, ip: str, sock: socket.socket, start):
+        self.ip, self.socket, self.start = ip, sock, np.asarray(start, dtype=float)
+        self.client = None  # where replies go: the last sender of "command"
+        self.mode = "landed"  # landed, taking_off, flying, landing
+        self.sticks = collections.deque()  # (time it takes effect, sticks)
+        self.current = (0, 0, 0, 0)
+        self.pending = None  # the address waiting for takeoff's or land's "ok"
+        self.silent = False
+        self.battery = 87
+        self.motor_time = 0.0
+        self.commands = collections.Counter()
+
+
+class TelloTwin:
+    """``n_drones`` emulated Tellos (module docstring) at ``host_prefix`` + (first .. first + n - 1), parked at
+    ``positions`` (n, 2) or (n, 3) [m] (default: a row along y); ``physics``, ``pyb_hz``, ``ctrl_hz`` of the
+    Simulator; ``rc_full_scale`` [m/s] and ``yaw_full_scale`` [rad/s] as the link's; ``latency_s``, ``loss``."""
+
+    def __init__(self, n_drones: int = 1, positions=None, host_prefix: str = "127.0.0.", first: int = 2,
+                 cmd_port: int = 8889, state_port: int = 8890, physics: str = "full", pyb_hz: int = 240,
+                 ctrl_hz: int = 48, rc_full_scale: float = 2.0, yaw_full_scale: float = 1.75,
+                 latency_s: float = 0.05, loss: float = 0.0, seed: int = 0):
+        from pb_pursuit.core.simulator import Simulator  # the twin only: a flight laptop never imports PyBullet
+
+        self.n = check_count("n_drones", n_drones, minimum=1, maximum=200)
+        if not 0.0 <= loss < 1.0:
+            raise ValueError(f"loss must be a fraction in [0, 1), got {loss!r}")
+        self.cmd_port, self.state_port = cmd_port, state_port
+        self.rc_full_scale = check_positive("rc_full_scale", rc_full_scale)
+        self.yaw_full_scale = check_positive("yaw_full_scale", yaw_full_scale)
+        self.latency_s, self.loss = float(latency_s), float(loss)
+        self._rng = np.random.default_rng(seed)
+        if positions is None:
+            positions = [[0.0, 0.8 * (k - (self.n - 1) / 2)] for k in range(self.n)]
+        positions = np.asarray(positions, dtype=float)
+        if positions.shape[1] == 2:
+            positions = np.column_stack([positions, np.full(len(positions), REST_HEIGHT)])
+        self.sim = Simulator(n_drones=self.n, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz, seed=seed)
+        self.sim.reset(positions)
+        self.dt = 1.0 / ctrl_hz
+        self._lock = threading.Lock()
+        self.drones: list[_Drone] = []
+        try:
+            for k in range(self.n):
+                ip = f"{host_prefix}{first + k}"
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                sock.bind((ip, cmd_port))
+                self.drones.append(_Drone(ip, sock, positions[k]))
+        except OSError:
+            self.close()
+            raise
+        self._pose_time = time.monotonic()
+        self._running = False
+        self._threads: list[threading.Thread] = []
+
+    @property
+    def addresses(self) -> list[str]:
+        return [d.ip for d in self.drones]
+
+    # ------------------------------------------------------------------ life cycle
+    def start(self) -> TelloTwin:
+        self._running = True
+        for target, name in ((self._serve, "twin-sockets"), (self._fly, "twin-physics")):
+            thread = threading.Thread(target=target, name=name, daemon=True)
+            thread.start()
+            self._threads.append(thread)
+        return self
+
+    def close(self) -> None:
+        self._running = False
+        for thread in self._threads:
+            thread.join(timeout=2.0)
+        self._threads = []
+        for drone in self.drones:
+            drone.socket.close()
+        if getattr(self, "sim", None) is not None:
+            self.sim.close()
+            self.sim = None
+
+    def __enter__(self) -> TelloTwin:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def silence(self, index: int, silent: bool = True) -> None:
+        """Drone ``index`` stops (or resumes) answering and sending its state; it keeps flying its last sticks."""
+        self.drones[index].silent = silent
+
+    # ------------------------------------------------------------------ what mocap sees
+    def poses(self) -> dict:
+        """{drone ip: (position (3,) m, quaternion (4,) xyzw, time)} of every drone, Z up (world frame)."""
+        with self._lock:
+            state = self.sim.state
+            return {d.ip: (state.pos[k].copy(), state.quat[k].copy(), self._pose_time)
+                    for k, d in enumerate(self.drones)}
+
+    def modes(self) -> list[str]:
+        return [d.mode for d in self.drones]
+
+    # ------------------------------------------------------------------ sockets
+    def _lost(self) -> bool:
+        return self.loss > 0 and self._rng.random() < self.loss
+
+    def _reply(self, drone: _Drone, address, text: str) -> None:
+        if drone.silent or self._lost():
+            return
+        try:
+            drone.socket.sendto(text.encode("ascii"), address)
+        except OSError:
+            pass
+
+    def _serve(self) -> None:
+        sockets = {d.socket: d for d in self.drones}
+        next_state = time.monotonic()
+        while self._running:
+            try:
+                ready, _, _ = select.select(list(sockets), [], [], 0.02)
+            except (OSError, ValueError):
+                return
+            for sock in ready:
+                try:
+                    data, address = sock.recvfrom(2048)
+                except OSError:
+                    continue
+                drone = sockets[sock]
+                if drone.silent or self._lost():
+                    continue
+                self._handle(drone, data.decode("ascii", errors="replace").strip(), address)
+            if time.monotonic() >= next_state:
+                next_state += 1.0 / STATE_HZ
+                self._send_states()
+
+    def _handle(self, drone: _Drone, command: str, address) -> None:
+        drone.commands[command.split(" ")[0]] += 1
+        sticks = protocol.parse_rc(command)
+        with self._lock:
+            if sticks is not None:
+                drone.sticks.append((time.monotonic() + self.latency_s, sticks))
+                return
+            if command == "command":
+                drone.client = address
+            elif command == "takeoff":
+                if drone.mode in ("landed", "landing"):
+                    drone.mode, drone.pending = "taking_off", address
+                    return  # "ok" once at the takeoff height
+            elif command == "land":
+                if drone.mode in ("flying", "taking_off"):
+                    drone.mode, drone.pending = "landing", address
+                    drone.sticks.clear()
+                    drone.current = (0, 0, 0, 0)
+                    return  # "ok" once on the floor
+            elif command == "emergency":
+                drone.mode, drone.current = "landed", (0, 0, 0, 0)
+                drone.sticks.clear()
+            elif command == "stop":
+                drone.sticks.clear()
+                drone.current = (0, 0, 0, 0)
+            elif command.endswith("?"):
+                self._reply(drone, address, self._answer(drone, command))
+                return
+            elif command not in ("streamon", "streamoff"):
+                self._reply(drone, address, "error")
+                return
+        self._reply(drone, address, "ok")
+
+    def _answer(self, drone: _Drone, query: str) -> str:
+        k = self.drones.index(drone)
+        state = self.sim.state
+        values = {"battery?": str(drone.battery), "speed?": f"{100 * np.linalg.norm(state.vel[k]):.1f}",
+                  "time?": f"{round(drone.motor_time)}s", "height?": f"{round(10 * state.pos[k, 2])}dm",
+                  "temp?": "60~62C", "baro?": f"{100 + state.pos[k, 2]:.2f}", "tof?": f"{round(1000 * state.pos[k, 2])}mm",
+                  "wifi?": "90", "sdk?": "20", "sn?": f"0TQZTWIN{k:04d}",
+                  "attitude?": "pitch:{:.0f};roll:{:.0f};yaw:{:.0f};".format(*np.degrees(state.rpy[k][[1, 0, 2]]))}
+        return values.get(query, "error")
+
+    def _send_states(self) -> None:
+        with self._lock:
+            state = self.sim.state
+        for k, drone in enumerate(self.drones):
+            if drone.client is None or drone.silent or self._lost():
+                continue
+            roll, pitch, yaw = np.degrees(state.rpy[k])
+            vel = 10.0 * state.vel[k]  # dm/s
+            height = 100.0 * (state.pos[k, 2] - drone.start[2])
+            text = protocol.format_state(pitch, roll, yaw, vel[0], vel[1], vel[2], height, drone.battery,
+                                         100.0 * state.pos[k, 2], 100.0 + state.pos[k, 2], drone.motor_time)
+            try:
+                drone.socket.sendto(text, (drone.client[0], self.state_port))
+            except OSError:
+                pass
+
+    # ------------------------------------------------------------------ physics
+    def _fly(self) -> None:
+        commands = np.zeros((self.n, 4))
+        next_tick = time.monotonic()
+        while self._running:
+            now = time.monotonic()
+            if now < next_tick:
+                time.sleep(next_tick - now)
+            next_tick += self.dt
+            with self._lock:
+                if self.sim is None:
+                    return
+                pos = self.sim.state.pos
+                for k, drone in enumerate(self.drones):
+                    commands[k] = self._command(drone, pos[k], time.monotonic())
+                self.sim.step(commands)
+                self._pose_time = time.monotonic()
+
+    def _command(self, drone: _Drone, pos, now: float) -> np.ndarray:
+        """This tick's body velocity command of one drone, and its mode's progress (replies on arrival)."""
+        if drone.mode != "landed":
+            drone.motor_time += self.dt
+        if drone.mode == "taking_off":
+            if pos[2] >= drone.start[2] + TAKEOFF_HEIGHT - 0.05:
+                drone.mode = "flying"
+                self._finish(drone)
+            return np.array([0.0, 0.0, CLIMB_SPEED, 0.0])
+        if drone.mode == "landing":
+            if pos[2] <= drone.start[2] + 0.05:
+                drone.mode = "landed"
+                self._finish(drone)
+            return np.array([0.0, 0.0, -SINK_SPEED, 0.0])
+        if drone.mode == "landed":
+            return np.array([0.0, 0.0, -SINK_SPEED, 0.0])  # held on the floor
+        while drone.sticks and drone.sticks[0][0] <= now:
+            drone.current = drone.sticks.popleft()[1]
+        return np.array(protocol.velocities_from_sticks(*drone.current, self.rc_full_scale, self.yaw_full_scale))
+
+    def _finish(self, drone: _Drone) -> None:
+        if drone.pending is not None:
+            self._reply(drone, drone.pending, "ok")
+            drone.pending = None
