@@ -20,6 +20,7 @@
 """
 from __future__ import annotations
 
+import ipaddress
 import logging
 import socket
 import threading
@@ -79,7 +80,7 @@ class StateReceiver:
         while self._running:
             try:
                 data, (source, _) = self.socket.recvfrom(protocol.MAX_STATE_BYTES + 1)
-            except (TimeoutError, socket.timeout):
+            except TimeoutError:
                 continue
             except OSError:
                 return
@@ -103,7 +104,10 @@ class TelloLink:
     def __init__(self, ip: str, cmd_port: int = 8889, state_port: int = 8890, rc_full_scale: float = 2.0,
                  yaw_full_scale: float = 1.75, watchdog_s: float = 0.3, keepalive_s: float = 10.0,
                  timeout_s: float = 1.0, retries: int = 3, max_rc_hz: float = 100.0, local_ip: str = ""):
-        socket.inet_aton(ip)  # OSError for a malformed address, before anything is opened
+        try:
+            ipaddress.IPv4Address(ip)
+        except (ipaddress.AddressValueError, TypeError):
+            raise ValueError(f"ip must be a dotted IPv4 address like '192.168.10.1', got {ip!r}") from None
         self.ip, self.cmd_port, self.state_port = ip, check_count("cmd_port", cmd_port, 1, 65535), \
             check_count("state_port", state_port, 1, 65535)
         self.rc_full_scale = check_positive("rc_full_scale [m/s]", rc_full_scale)
@@ -246,7 +250,7 @@ class TelloLink:
                     sock.settimeout(left)
                     try:
                         data, source = sock.recvfrom(1024)
-                    except (TimeoutError, socket.timeout):
+                    except TimeoutError:
                         break
                     if source != (self.ip, self.cmd_port):
                         continue  # not our drone

@@ -214,7 +214,8 @@ class TelloTwin:
         state = self.sim.state
         values = {"battery?": str(drone.battery), "speed?": f"{100 * np.linalg.norm(state.vel[k]):.1f}",
                   "time?": f"{round(drone.motor_time)}s", "height?": f"{round(10 * state.pos[k, 2])}dm",
-                  "temp?": "60~62C", "baro?": f"{100 + state.pos[k, 2]:.2f}", "tof?": f"{round(1000 * state.pos[k, 2])}mm",
+                  "temp?": "60~62C", "baro?": f"{100 + state.pos[k, 2]:.2f}",
+                  "tof?": f"{round(1000 * state.pos[k, 2])}mm",
                   "wifi?": "90", "sdk?": "20", "sn?": f"0TQZTWIN{k:04d}",
                   "attitude?": "pitch:{:.0f};roll:{:.0f};yaw:{:.0f};".format(*np.degrees(state.rpy[k][[1, 0, 2]]))}
         return values.get(query, "error")

@@ -1,0 +1,183 @@
+"""TelloLink against the digital twin over real loopback sockets: the protocol, the safety features, and the
+faults a flight floor has (lost datagrams, a silent drone, replies from strangers, stale replies)."""
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from pb_pursuit.sim2real.tello_link import StateReceiver, TelloError, TelloLink
+from pb_pursuit.sim2real.twin import TelloTwin
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@pytest.fixture
+def state_port():
+    return free_port()
+
+
+def link_to(twin, k, **kwargs):
+    link = TelloLink(twin.addresses[k], state_port=twin.state_port, local_ip="127.0.0.1", **kwargs)
+    link.connect()
+    return link
+
+
+def wait_for(condition, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def test_takeoff_fly_forward_hover_and_land(state_port):
+    with TelloTwin(n_drones=1, state_port=state_port) as twin:
+        with link_to(twin, 0) as link:
+            assert link.query("battery?") == "87" and link.query("sdk?") == "20"
+            link.takeoff()
+            start = twin.poses()[twin.addresses[0]][0]
+            assert start[2] > 0.7 and twin.modes() == ["flying"]
+            for _ in range(40):  # 0.8 s at 0.5 m/s forward (the drone faces +x)
+                assert link.send_velocity(0.5, 0.0, 0.0, 0.0) == (0, 25, 0, 0)
+                time.sleep(0.02)
+            moved = twin.poses()[twin.addresses[0]][0] - start
+            assert 0.15 < moved[0] < 0.5 and abs(moved[1]) < 0.05
+            assert wait_for(lambda: link.state.get("vgx", 0) >= 2)  # dm/s in the state string
+        assert twin.modes() == ["landed"]  # leaving the block landed the flying drone
+        assert twin.drones[0].commands["land"] == 1
+
+
+def test_the_watchdog_hovers_a_drone_whose_velocities_stop(state_port):
+    with TelloTwin(n_drones=1, state_port=state_port) as twin:
+        with link_to(twin, 0, watchdog_s=0.2) as link:
+            link.takeoff()
+            link.send_velocity(0.6, 0.0, 0.0, 0.0)
+            assert twin.drones[0].commands["rc"] == 1
+            assert wait_for(lambda: twin.drones[0].current == (0, 0, 0, 0) and twin.drones[0].commands["rc"] >= 2,
+                            timeout=2.0)
+            assert link.sticks_sent == (0, 0, 0, 0)
+
+
+def test_the_keepalive_speaks_when_the_link_is_quiet(state_port):
+    with TelloTwin(n_drones=1, state_port=state_port) as twin:
+        with link_to(twin, 0, keepalive_s=0.3):
+            assert wait_for(lambda: twin.drones[0].commands["command"] >= 3, timeout=3.0)
+
+
+def test_each_link_reads_its_own_drones_state_on_one_shared_port(state_port):
+    with TelloTwin(n_drones=2, state_port=state_port) as twin:
+        links = [link_to(twin, k) for k in range(2)]
+        try:
+            assert links[0]._receiver is links[1]._receiver  # one receiver for the port
+            links[1].takeoff()
+            assert wait_for(lambda: links[1].state.get("h", 0) > 50 and "h" in links[0].state)
+            assert links[0].state["h"] < 20  # drone 0 is still parked
+        finally:
+            for link in links:
+                link.land() if link.flying else None
+                link.close()
+        assert (("127.0.0.1", state_port) not in StateReceiver._shared)  # released with the last link
+
+
+def test_commands_survive_a_fifth_of_the_datagrams_lost(state_port):
+    with TelloTwin(n_drones=1, state_port=state_port, loss=0.2, seed=3) as twin:
+        with link_to(twin, 0, timeout_s=0.3, retries=8) as link:
+            answers = [link.query("battery?") for _ in range(10)]
+            assert answers == ["87"] * 10
+
+
+def test_a_silent_drone_raises_after_its_retries(state_port):
+    with TelloTwin(n_drones=1, state_port=state_port) as twin:
+        link = link_to(twin, 0, timeout_s=0.2, retries=2)
+        try:
+            twin.silence(0)
+            started = time.monotonic()
+            with pytest.raises(TelloError, match="did not answer 'battery\\?'"):
+                link.query("battery?")
+            assert 0.35 < time.monotonic() - started < 2.0
+        finally:
+            link.close()
+
+
+class FakeTello:
+    """A UDP endpoint that answers what a test tells it to, from where a test tells it to."""
+
+    def __init__(self, ip="127.0.0.9"):
+        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.socket.bind((ip, 0))
+        self.address = self.socket.getsockname()
+        self.received = []
+        self.script = {}
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._running = True
+        self._thread.start()
+
+    def _serve(self):
+        self.socket.settimeout(0.1)
+        while self._running:
+            try:
+                data, client = self.socket.recvfrom(1024)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            text = data.decode()
+            self.received.append(text)
+            for sender, reply in self.script.get(text, [(self.socket, "ok")]):
+                sender.sendto(reply.encode(), client)
+
+    def close(self):
+        self._running = False
+        self._thread.join()
+        self.socket.close()
+
+
+def test_replies_from_strangers_and_stale_replies_are_never_taken(state_port):
+    fake = FakeTello()
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stranger.bind(("127.0.0.10", 0))
+    try:
+        link = TelloLink(fake.address[0], cmd_port=fake.address[1], state_port=state_port, local_ip="127.0.0.1",
+                         timeout_s=0.5)
+        link.connect()
+        # a duplicated "ok" left over from the last command, then another address's answer, then the drone's
+        fake.script["battery?"] = [(fake.socket, "ok"), (stranger, "99"), (fake.socket, "ok")]
+        first = link.query("battery?")  # the first datagram from the drone is taken ...
+        assert first == "ok"
+        time.sleep(0.1)  # the duplicate has arrived before the next command is sent
+        fake.script["battery?"] = [(stranger, "99"), (fake.socket, "64")]
+        assert link.query("battery?") == "64"  # ... the stale "ok" dropped, the stranger ignored
+        link.close()
+    finally:
+        stranger.close()
+        fake.close()
+
+
+def test_bad_link_settings_are_refused():
+    with pytest.raises(ValueError, match="IPv4"):
+        TelloLink("192.168.10")
+    with pytest.raises(ValueError, match="watchdog_s"):
+        TelloLink("127.0.0.1", watchdog_s=0)
+    with pytest.raises(ValueError, match="cmd_port"):
+        TelloLink("127.0.0.1", cmd_port=70000)
+    with pytest.raises(RuntimeError, match="connect"):
+        TelloLink("127.0.0.1").send_velocity(0.1, 0, 0, 0)
+
+
+def test_velocity_nan_sends_nothing(state_port):
+    with TelloTwin(n_drones=1, state_port=state_port) as twin:
+        with link_to(twin, 0) as link:
+            link.takeoff()
+            before = twin.drones[0].commands["rc"]
+            with pytest.raises(ValueError, match="finite"):
+                link.send_velocity(float("nan"), 0.0, 0.0, 0.0)
+            time.sleep(0.1)
+            assert twin.drones[0].commands["rc"] == before
+            assert np.isfinite(twin.poses()[twin.addresses[0]][0]).all()
