@@ -1,0 +1,178 @@
+"""`MocapAdapter`: rigid-body poses from motion capture, in the gym's world frame (Z up, metres, xyzw), with
+staleness and a velocity estimate, whatever the source.
+
+    mocap = MocapAdapter("vrpn", {"hostname": "192.168.1.10"}, bodies=["runner", "chaser_0", "box"])
+    poses = mocap.poses()          # {name: Pose(position, quaternion, t, valid)}; waits for the next frame
+    mocap.velocity("runner")       # (3,) m/s, smoothed finite differences
+
+Sources (``system``): the `motioncapture` library's backends ("optitrack", "vrpn" as the paper's flights used,
+"vicon", "qualisys", "mock", with their ``params`` dict), "twin" (``params={"twin": TelloTwin}``: the
+simulator's poses, already Z up) and "replay" (``params={"log": path}``: a CSV of recorded poses with the
+columns t, name, x, y, z, qx, qy, qz, qw in the system's own axes, replayed one frame per call).
+
+Axes: a Y-up system (``up_axis="y"``, the default: OptiTrack and VRPN setups usually are) is turned Z-up by a
++90 deg rotation about x, (x, y, z) -> (x, -z, y), applied to positions and orientations alike; ``up_axis="z"``
+leaves them. A body the system does not report, or last reported more than ``stale_s`` ago, comes back with
+``valid=False`` and its last known pose (NaN before the first).
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from pb_pursuit.common.checks import check_choice, check_positive
+
+LIBRARY_SYSTEMS = ("optitrack", "vrpn", "vicon", "qualisys", "mock")
+SYSTEMS = LIBRARY_SYSTEMS + ("twin", "replay")
+UP_AXES = ("y", "z")
+_Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+_Y_UP_TO_Z_UP_QUAT = np.array([np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)])  # xyzw: +90 deg about x
+
+
+@dataclasses.dataclass(frozen=True)
+class Pose:
+    position: np.ndarray  # (3,) m, world frame, Z up
+    quaternion: np.ndarray  # (4,) xyzw
+    t: float  # time.monotonic() of the frame it came in
+    valid: bool
+
+
+def quat_multiply(a, b) -> np.ndarray:
+    """Hamilton product of xyzw quaternions."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
+
+
+def to_z_up(position, quaternion, up_axis: str) -> tuple[np.ndarray, np.ndarray]:
+    """A pose of a ``up_axis``-up system in the Z-up world frame (module docstring)."""
+    position, quaternion = np.asarray(position, dtype=float), np.asarray(quaternion, dtype=float)
+    if up_axis == "z":
+        return position, quaternion
+    conjugate = _Y_UP_TO_Z_UP_QUAT * np.array([-1.0, -1.0, -1.0, 1.0])
+    return _Y_UP_TO_Z_UP @ position, quat_multiply(quat_multiply(_Y_UP_TO_Z_UP_QUAT, quaternion), conjugate)
+
+
+class _LibrarySource:
+    live = True
+
+    def __init__(self, system, params):
+        import motioncapture
+
+        self.mc = motioncapture.connect(system, {str(k): str(v) for k, v in params.items()})
+
+    def frame(self) -> dict:
+        self.mc.waitForNextFrame()
+        now = time.monotonic()
+        return {name: (np.asarray(body.position, dtype=float),
+                       np.array([body.rotation.x, body.rotation.y, body.rotation.z, body.rotation.w]), now)
+                for name, body in self.mc.rigidBodies.items()}
+
+
+class _TwinSource:
+    live = True
+
+    def __init__(self, params):
+        self.twin, self.names = params["twin"], params.get("names")
+
+    def frame(self) -> dict:
+        poses = self.twin.poses()
+        if self.names:  # the twin names drones by address; a flight day names them by role
+            poses = {self.names.get(k, k): v for k, v in poses.items()}
+        return poses
+
+
+class _ReplaySource:
+    """Frames of a recorded log: rows of (t, name, x, y, z, qx, qy, qz, qw), one time stamp per frame."""
+
+    live = False  # recorded times: a body is fresh when its frame holds it
+
+    def __init__(self, params):
+        import csv
+
+        self.frames = []
+        with open(params["log"], newline="", encoding="utf-8") as handle:
+            rows = list(csv.DictReader(handle))
+        current, stamp = {}, None
+        for row in rows:
+            t = float(row["t"])
+            if stamp is not None and t != stamp:
+                self.frames.append(current)
+                current = {}
+            stamp = t
+            current[row["name"]] = (np.array([float(row[k]) for k in ("x", "y", "z")]),
+                                    np.array([float(row[k]) for k in ("qx", "qy", "qz", "qw")]), t)
+        if current:
+            self.frames.append(current)
+        self.index = 0
+
+    def frame(self) -> dict:
+        if self.index >= len(self.frames):
+            return {}
+        frame = self.frames[self.index]
+        self.index += 1
+        return frame
+
+
+class MocapAdapter:
+    """Poses of ``bodies`` from ``system`` (module docstring). ``stale_s``: a body not seen for longer is
+    invalid; ``smoothing``: the exponential filter's weight of a new velocity sample (1: none)."""
+
+    def __init__(self, system: str, params: dict | None = None, bodies=(), up_axis: str = "y",
+                 stale_s: float = 0.1, smoothing: float = 0.5):
+        check_choice("system", system, SYSTEMS)
+        self.up_axis = check_choice("up_axis", up_axis, UP_AXES)
+        self.stale_s = check_positive("stale_s", stale_s)
+        if not 0.0 < smoothing <= 1.0:
+            raise ValueError(f"smoothing must be in (0, 1], got {smoothing!r}")
+        self.smoothing = smoothing
+        params = dict(params or {})
+        if system == "twin":
+            if "twin" not in params:
+                raise ValueError("system 'twin' needs params={'twin': a TelloTwin}")
+            self.source = _TwinSource(params)
+            self.up_axis = "z"  # the simulator is Z up already
+        elif system == "replay":
+            if "log" not in params:
+                raise ValueError("system 'replay' needs params={'log': path of a recorded pose log}")
+            self.source = _ReplaySource(params)
+        else:
+            self.source = _LibrarySource(system, params)
+        self.bodies = list(bodies)
+        self._last: dict[str, Pose] = {}
+        self._velocity: dict[str, np.ndarray] = {}
+
+    def poses(self) -> dict[str, Pose]:
+        """The next frame's poses of every body asked for (or every body seen, when none was named)."""
+        frame = self.source.frame()
+        now = time.monotonic()
+        for name, (position, quaternion, t) in frame.items():
+            if self.bodies and name not in self.bodies:
+                continue
+            position, quaternion = to_z_up(position, quaternion, self.up_axis)
+            if not (np.isfinite(position).all() and np.isfinite(quaternion).all()):
+                continue  # a lost marker set comes back as NaN from some systems: not a pose
+            previous = self._last.get(name)
+            if previous is not None and previous.valid and t > previous.t:
+                sample = (position - previous.position) / (t - previous.t)
+                old = self._velocity.get(name, sample)
+                self._velocity[name] = self.smoothing * sample + (1.0 - self.smoothing) * old
+            self._last[name] = Pose(position, quaternion, t, True)
+        out = {}
+        for name in self.bodies or list(self._last):
+            pose = self._last.get(name)
+            if pose is None:
+                out[name] = Pose(np.full(3, np.nan), np.array([0.0, 0.0, 0.0, 1.0]), float("nan"), False)
+            else:
+                fresh = name in frame and (not self.source.live or now - pose.t <= self.stale_s)
+                out[name] = pose if fresh else dataclasses.replace(pose, valid=False)
+                if not fresh:
+                    self._velocity.pop(name, None)
+        return out
+
+    def velocity(self, name: str) -> np.ndarray:
+        """The body's smoothed velocity [m/s] (zeros until two valid frames have come)."""
+        return self._velocity.get(name, np.zeros(3)).copy()

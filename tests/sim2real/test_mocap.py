@@ -1,0 +1,80 @@
+"""The mocap adapter: Y-up to Z-up for positions and orientations, bodies lost and stale, the velocity estimate,
+over the motioncapture library's mock backend, the twin and a replayed log."""
+import time
+
+import numpy as np
+import pytest
+
+from pb_pursuit.sim2real.mocap import MocapAdapter, quat_multiply, to_z_up
+
+
+def rotate(q, v):
+    qv = np.concatenate([v, [0.0]])
+    conj = q * np.array([-1, -1, -1, 1.0])
+    return quat_multiply(quat_multiply(q, qv), conj)[:3]
+
+
+def test_y_up_becomes_z_up_for_positions_and_orientations():
+    position, quaternion = to_z_up([1.0, 2.0, 3.0], [0, 0, 0, 1.0], "y")
+    np.testing.assert_allclose(position, [1.0, -3.0, 2.0])
+    # a body yawed 90 deg about the Y-up system's up axis (y) is yawed 90 deg about z in the world
+    yaw_about_y = np.array([0.0, np.sin(np.pi / 4), 0.0, np.cos(np.pi / 4)])
+    _, q = to_z_up([0, 0, 0], yaw_about_y, "y")
+    # its nose (x in the body) points where it pointed in the system, converted: the system's -z is world +y
+    nose_system = rotate(yaw_about_y, np.array([1.0, 0, 0]))
+    np.testing.assert_allclose(rotate(q, np.array([1.0, 0, 0])), to_z_up(nose_system, [0, 0, 0, 1], "y")[0],
+                               atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(q), 1.0)
+    np.testing.assert_allclose(to_z_up([1, 2, 3], [0, 0, 0, 1], "z")[0], [1, 2, 3])
+
+
+def test_the_library_mock_backend_through_the_adapter():
+    mocap = MocapAdapter("mock", {"rigid_bodies": "runner(1,2,3,1,0,0,0);"}, bodies=["runner", "box"])
+    poses = mocap.poses()
+    assert poses["runner"].valid and not poses["box"].valid  # the box is not tracked
+    np.testing.assert_allclose(poses["runner"].position, [1.0, -3.0, 2.0], atol=1e-6)
+    assert np.isnan(poses["box"].position).all()
+
+
+def test_the_twin_source_estimates_velocity_and_goes_stale():
+    from pb_pursuit.sim2real.twin import TelloTwin
+
+    with TelloTwin(n_drones=1) as twin:
+        mocap = MocapAdapter("twin", {"twin": twin, "names": {twin.addresses[0]: "runner"}}, bodies=["runner"],
+                             stale_s=0.2)
+        with twin._lock:
+            twin.drones[0].mode = "flying"
+            twin.drones[0].current = (0, 50, 0, 0)  # 1 m/s forward
+        for _ in range(40):
+            pose = mocap.poses()["runner"]
+            time.sleep(0.02)
+        assert pose.valid
+        assert mocap.velocity("runner")[0] == pytest.approx(1.0, abs=0.25)
+        twin._running = False  # the physics stops: the pose stops changing time stamp
+        time.sleep(0.3)
+        assert not mocap.poses()["runner"].valid
+
+
+def test_a_replayed_log_and_a_lost_body(tmp_path):
+    log = tmp_path / "poses.csv"
+    rows = ["t,name,x,y,z,qx,qy,qz,qw"]
+    for k in range(5):
+        rows.append(f"{0.01 * k},runner,{0.02 * k},1.0,0.0,0,0,0,1")
+        if k < 2:
+            rows.append(f"{0.01 * k},chaser_0,0,1.0,1.0,0,0,0,1")
+    log.write_text("\n".join(rows) + "\n")
+    mocap = MocapAdapter("replay", {"log": log}, bodies=["runner", "chaser_0"])
+    seen = [mocap.poses() for _ in range(5)]
+    assert all(frame["runner"].valid for frame in seen)
+    assert seen[1]["chaser_0"].valid and not seen[2]["chaser_0"].valid  # lost after two frames
+    np.testing.assert_allclose(mocap.velocity("runner"), [2.0, 0.0, 0.0], atol=1e-9)  # x of Y-up is x of Z-up
+    assert seen[4]["runner"].position[2] == pytest.approx(1.0)  # Y-up height 1.0 is world z
+
+
+def test_bad_adapter_settings_are_refused():
+    with pytest.raises(ValueError, match="system"):
+        MocapAdapter("optitrak")
+    with pytest.raises(ValueError, match="up_axis"):
+        MocapAdapter("mock", up_axis="x")
+    with pytest.raises(ValueError, match="twin"):
+        MocapAdapter("twin")
