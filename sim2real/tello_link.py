@@ -103,7 +103,7 @@ class TelloLink:
 
     def __init__(self, ip: str, cmd_port: int = 8889, state_port: int = 8890, rc_full_scale: float = 2.0,
                  yaw_full_scale: float = 1.75, watchdog_s: float = 0.3, keepalive_s: float = 10.0,
-                 timeout_s: float = 1.0, retries: int = 3, max_rc_hz: float = 100.0, local_ip: str = ""):
+                 timeout_s: float = 0.5, retries: int = 5, max_rc_hz: float = 100.0, local_ip: str = ""):
         try:
             ipaddress.IPv4Address(ip)
         except (ipaddress.AddressValueError, TypeError):

@@ -14,9 +14,11 @@ nothing, anything else with "error"; and it sends its state string 10 times a se
 of the last client that sent ``command``. Sticks become body velocities through
 `pb_pursuit.sim2real.protocol.velocities_from_sticks`, reach the simulated drone after ``latency_s`` and are
 flown by the Simulator's Tello-like onboard controller, in real time. ``takeoff`` climbs to 0.8 m and answers
-once there; ``land`` descends and answers on the floor; a landed drone or one whose motors were stopped is
-held on the floor. Faults for tests: ``loss`` (the fraction of datagrams dropped each way, seeded) and
-`silence` (a drone stops answering).
+once there ("error" if it cannot within 6 s); ``land`` descends and answers on the floor; a landed drone, or
+one whose motors were stopped, is held on the floor. Like a Tello, a flying drone that hears nothing for
+``auto_land_s`` (15 s) lands itself.
+Faults for tests: ``loss`` (the fraction of datagrams dropped each way, seeded) and `silence` (a drone's radio
+dies: it neither hears nor answers).
 
 This module is the only part of the sim2real package that imports the simulator (PyBullet).
 """
@@ -36,6 +38,7 @@ from pb_pursuit.sim2real import protocol
 
 log = logging.getLogger(__name__)
 TAKEOFF_HEIGHT = 0.8  # m, the SDK's takeoff height
+TAKEOFF_LIMIT_S = 6.0  # a takeoff that has not reached its height by then answers "error"
 CLIMB_SPEED, SINK_SPEED = 0.6, 0.4  # m/s
 REST_HEIGHT = 0.1  # m: a parked drone's centre (its collider clear of the floor at reset)
 STATE_HZ = 10.0
@@ -53,17 +56,20 @@ class _Drone:
         self.battery = 87
         self.motor_time = 0.0
         self.commands = collections.Counter()
+        self.heard = time.monotonic()  # when a datagram last reached it
+        self.climbing = 0.0  # seconds of the takeoff in progress
 
 
 class TelloTwin:
     """``n_drones`` emulated Tellos (module docstring) at ``host_prefix`` + (first .. first + n - 1), parked at
     ``positions`` (n, 2) or (n, 3) [m] (default: a row along y); ``physics``, ``pyb_hz``, ``ctrl_hz`` of the
-    Simulator; ``rc_full_scale`` [m/s] and ``yaw_full_scale`` [rad/s] as the link's; ``latency_s``, ``loss``."""
+    Simulator and its ``arena`` (the default room, or e.g. `pb_pursuit.game.FLIGHT_ARENA`); ``rc_full_scale``
+    [m/s] and ``yaw_full_scale`` [rad/s] as the link's; ``latency_s``, ``loss``."""
 
     def __init__(self, n_drones: int = 1, positions=None, host_prefix: str = "127.0.0.", first: int = 2,
                  cmd_port: int = 8889, state_port: int = 8890, physics: str = "full", pyb_hz: int = 240,
                  ctrl_hz: int = 48, rc_full_scale: float = 2.0, yaw_full_scale: float = 1.75,
-                 latency_s: float = 0.05, loss: float = 0.0, seed: int = 0):
+                 latency_s: float = 0.05, loss: float = 0.0, seed: int = 0, arena=None, auto_land_s: float = 15.0):
         from pb_pursuit.core.simulator import Simulator  # the twin only: a flight laptop never imports PyBullet
 
         self.n = check_count("n_drones", n_drones, minimum=1, maximum=200)
@@ -73,13 +79,14 @@ class TelloTwin:
         self.rc_full_scale = check_positive("rc_full_scale", rc_full_scale)
         self.yaw_full_scale = check_positive("yaw_full_scale", yaw_full_scale)
         self.latency_s, self.loss = float(latency_s), float(loss)
+        self.auto_land_s = check_positive("auto_land_s", auto_land_s)
         self._rng = np.random.default_rng(seed)
         if positions is None:
             positions = [[0.0, 0.8 * (k - (self.n - 1) / 2)] for k in range(self.n)]
         positions = np.asarray(positions, dtype=float)
         if positions.shape[1] == 2:
             positions = np.column_stack([positions, np.full(len(positions), REST_HEIGHT)])
-        self.sim = Simulator(n_drones=self.n, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz, seed=seed)
+        self.sim = Simulator(n_drones=self.n, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz, seed=seed, arena=arena)
         self.sim.reset(positions)
         self.dt = 1.0 / ctrl_hz
         self._lock = threading.Lock()
@@ -129,7 +136,7 @@ class TelloTwin:
         self.close()
 
     def silence(self, index: int, silent: bool = True) -> None:
-        """Drone ``index`` stops (or resumes) answering and sending its state; it keeps flying its last sticks."""
+        """Drone ``index`` loses (or regains) its radio: it neither hears nor answers, and flies its last sticks."""
         self.drones[index].silent = silent
 
     # ------------------------------------------------------------------ what mocap sees
@@ -171,6 +178,7 @@ class TelloTwin:
                 drone = sockets[sock]
                 if drone.silent or self._lost():
                     continue
+                drone.heard = time.monotonic()
                 self._handle(drone, data.decode("ascii", errors="replace").strip(), address)
             if time.monotonic() >= next_state:
                 next_state += 1.0 / STATE_HZ
@@ -187,7 +195,7 @@ class TelloTwin:
                 drone.client = address
             elif command == "takeoff":
                 if drone.mode in ("landed", "landing"):
-                    drone.mode, drone.pending = "taking_off", address
+                    drone.mode, drone.pending, drone.climbing = "taking_off", address, 0.0
                     return  # "ok" once at the takeoff height
             elif command == "land":
                 if drone.mode in ("flying", "taking_off"):
@@ -258,10 +266,19 @@ class TelloTwin:
         """This tick's body velocity command of one drone, and its mode's progress (replies on arrival)."""
         if drone.mode != "landed":
             drone.motor_time += self.dt
+        if drone.mode in ("flying", "taking_off") and now - drone.heard > self.auto_land_s:
+            log.warning("twin %s: nothing heard for %.0f s, landing itself (commands so far: %s)", drone.ip,
+                        self.auto_land_s, dict(drone.commands))
+            drone.mode, drone.current = "landing", (0, 0, 0, 0)
+            drone.sticks.clear()
         if drone.mode == "taking_off":
+            drone.climbing += self.dt
             if pos[2] >= drone.start[2] + TAKEOFF_HEIGHT - 0.05:
                 drone.mode = "flying"
                 self._finish(drone)
+            elif drone.climbing > TAKEOFF_LIMIT_S:  # stuck (under something, or upside down): refuse, as a Tello does
+                drone.mode = "landed"
+                self._finish(drone, "error")
             return np.array([0.0, 0.0, CLIMB_SPEED, 0.0])
         if drone.mode == "landing":
             if pos[2] <= drone.start[2] + 0.05:
@@ -274,7 +291,7 @@ class TelloTwin:
             drone.current = drone.sticks.popleft()[1]
         return np.array(protocol.velocities_from_sticks(*drone.current, self.rc_full_scale, self.yaw_full_scale))
 
-    def _finish(self, drone: _Drone) -> None:
+    def _finish(self, drone: _Drone, answer: str = "ok") -> None:
         if drone.pending is not None:
-            self._reply(drone, drone.pending, "ok")
+            self._reply(drone, drone.pending, answer)
             drone.pending = None

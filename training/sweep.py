@@ -17,10 +17,10 @@ from pathlib import Path
 
 from pb_pursuit.common.atomic_write import write_json
 from pb_pursuit.common.checks import check_choice, check_count
+from pb_pursuit.common.vocabulary import BACKENDS
 from pb_pursuit.training.recipe import from_dict, load_recipe
 
 SWEEP = "sweep.json"
-BACKENDS = ("local", "ray")
 
 
 def _train_variant(recipe_data: dict, folder: str, resume: bool) -> dict:

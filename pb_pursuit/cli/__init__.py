@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-SUBCOMMANDS = ("demo", "view", "eval", "train", "bench", "calibrate", "released")
+SUBCOMMANDS = ("demo", "view", "eval", "train", "bench", "calibrate", "released", "fly", "twin")
 
 
 def build_parser() -> argparse.ArgumentParser:

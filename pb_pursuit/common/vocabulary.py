@@ -34,3 +34,5 @@ def frame_width(role: str, n_chasers: int, velocities: bool) -> int:
 def observation_width(role: str, n_chasers: int, velocities: bool, history: int) -> int:
     """The game's observation width for ``role``: ``history`` frames of `frame_width`."""
     return history * frame_width(role, n_chasers, velocities)
+
+BACKENDS = ("local", "ray")  # where independent work runs: this machine's processes, or a Ray cluster

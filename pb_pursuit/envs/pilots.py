@@ -43,8 +43,9 @@ def check_fits(policy, config, role: str) -> None:
 
 class Pilot:
     """``policy`` (an object with ``act``, and optionally ``frame``, ``velocities``, ``history`` and ``rng``)
-    flying drones of ``role`` in ``env`` (a `pb_pursuit.envs.pursuit_evasion.PursuitEvasionEnv`). Call `reset`
-    after each env reset and `actions` once per env step."""
+    flying drones of ``role`` in ``env`` (a `pb_pursuit.envs.pursuit_evasion.PursuitEvasionEnv`; for
+    `actions_at`, anything with its ``config`` and ``possible_agents``). Call `reset` after each env reset and
+    `actions` (or `actions_at`) once per env step."""
 
     def __init__(self, policy, env, role: str):
         check_fits(policy, env.config, role)
@@ -79,7 +80,17 @@ class Pilot:
         """{agent: action} for ``agents`` from the env's current state."""
         if not agents:
             return {}
-        frame = self._layout.frames_from_rows(self.env.target, self.env.sim.rows, self._frame)
+        return self._act(agents, self._layout.frames_from_rows(self.env.target, self.env.sim.rows, self._frame))
+
+    def actions_at(self, agents, target, pos, vel, yaws) -> dict:
+        """{agent: action} for ``agents`` from a state measured outside the simulator (motion capture on flight
+        day): the target (3,), every drone's position and velocity (n, 3) [m, m/s, world frame, runner first]
+        and heading (n,) [rad]."""
+        if not agents:
+            return {}
+        return self._act(agents, self._layout.frames(target, pos, vel, yaws, out=self._frame))
+
+    def _act(self, agents, frame) -> dict:
         rows = [self._rows[a] for a in agents]
         if self._history.frames.shape[1] == 1:
             obs = frame[rows, :self._width]

@@ -10,7 +10,6 @@ import os
 from pb_pursuit.eval.episodes import EpisodeWorker, EvalJob
 
 BATCH = 5  # episodes per task: small enough to balance the workers and move the progress bar
-BACKENDS = ("local", "ray")
 
 _worker: EpisodeWorker | None = None  # the pool process's own worker
 

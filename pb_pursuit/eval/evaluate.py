@@ -2,8 +2,7 @@
 from __future__ import annotations
 
 from pb_pursuit.common.checks import check_choice, check_count
-from pb_pursuit.eval import backends
-from pb_pursuit.eval.episodes import EpisodeWorker, EvalJob
+from pb_pursuit.common.vocabulary import BACKENDS
 from pb_pursuit.eval.results import summarise
 from pb_pursuit.game import FlightGeometry
 
@@ -25,7 +24,11 @@ def evaluate(runner: str, chasers: str, episodes: int, scenario: str = "paper-te
     check_count("episodes", episodes, minimum=1)
     check_count("workers", workers, minimum=1)
     check_count("seed", seed)
-    check_choice("backend", backend, backends.BACKENDS)
+    check_choice("backend", backend, BACKENDS)
+    # the simulator only when episodes are flown: the flight laptop imports this package's results and specs
+    from pb_pursuit.eval import backends
+    from pb_pursuit.eval.episodes import EpisodeWorker, EvalJob
+
     if angle is not None:
         if scenario != "flight-geometry":
             raise ValueError(f"angle picks a line of the flight-geometry scenario, not of {scenario!r}")

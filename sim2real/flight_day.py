@@ -1,0 +1,462 @@
+"""The flight day: policies flying real Tellos (or the twin) over motion capture, episode by episode, safely.
+
+    pb-pursuit fly --config sim2real/configs/flightday.yaml --runner released --chasers released --episodes 5
+
+Each episode: preflight (every drone answers, battery at least ``min_battery`` %, every rigid body tracked),
+takeoff, fly to the start poses of the flight-geometry scenario (the paper's chasers mirrored about the
+runner-target line at the episode's angle), then run the policies at ``rate_hz`` on the mocap poses and
+headings (velocities estimated from mocap), judged by the simulator's referee with its distance rule (capture
+within 0.35 m, arrival within 0.20 m), plus a geofence: a runner that leaves the room less ``geofence_margin``
+crashes, a chaser that does hovers out of the game. At the end every drone hovers, flies back over its home
+(``home`` in the YAML, when given: so that none lands on another) and lands.
+
+Safety, whatever goes wrong: a body the mocap has lost (older than its ``stale_s``) hovers its drone until it
+is seen again, and one lost for longer than ``lost_abort_s`` ends the episode; a drone whose state stops coming for
+``silent_s`` ends it; a policy that returns NaN or inf ends it (nothing is sent from it); Ctrl-C or SIGTERM
+ends the flight day. Ending means: every drone is sent hover, then land; the episode's row says why
+(``aborted``), each drone's landing is confirmed or reported, and the logs are complete.
+
+Logs (``log_dir``): one CSV per episode, a row per tick (time, each drone's position, yaw, the sticks sent,
+the loop latency from the mocap frame to the last stick command), flushed every second, so a crash of the
+laptop loses at most the last second; and ``results.jsonl``, one JSON line per flight day, the same summary
+`fly` writes with ``--json``: the eval harness's format (`success_rate` with its Wilson interval, ``counts``,
+``per_episode`` rows) plus per episode ``landed`` and ``log``.
+
+Nothing here imports PyBullet: the twin (`pb_pursuit.sim2real.twin`) does, when ``--twin`` asks for it.
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import json
+import logging
+import math
+import os
+import signal
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from pb_pursuit.common.checks import check_count, check_positive
+from pb_pursuit.common.yaml_files import excerpt, read_yaml
+from pb_pursuit.envs.pilots import Pilot, resolve_policy
+from pb_pursuit.eval.results import summarise
+from pb_pursuit.eval.specs import policy_spec
+from pb_pursuit.game import FLIGHT_ARENA, FlightGeometry, GameConfig, Referee
+from pb_pursuit.sim2real.tello_link import TelloError
+
+log = logging.getLogger(__name__)
+ROLES_IN_ORDER = ("runner", "chaser_0", "chaser_1")
+FLIGHT_HOMES = ((1.0, 1.3), (0.0, 2.5), (0.0, 0.1))  # the twin's default parking spots [m], near the starts
+HOME_HEIGHT = 1.0  # m: where the drones gather over their homes before landing
+
+
+class FlightAbort(RuntimeError):
+    """An episode ended for safety; the message says why."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FlightDayConfig:
+    """A flight day's settings (``sim2real/configs/flightday.yaml`` documents each)."""
+
+    drones: tuple  # ((role, ip), ...) runner first
+    homes: tuple = ()  # ((x, y), ...) where each drone stands before takeoff (the twin parks them there)
+    bodies: tuple = ()  # ((role, mocap body name), ...); default: the role's name
+    target_body: str | None = None  # the box's rigid body, or None to use the scenario's target position
+    mocap: tuple = (("system", "vrpn"), ("params", ()), ("up_axis", "y"), ("stale_s", 0.1))
+    link: tuple = ()  # TelloLink keyword arguments
+    rate_hz: float = 50.0
+    angle: float | None = None
+    point: int | None = None
+    min_battery: int = 30
+    geofence_margin: float = 0.3
+    max_episode_s: float = 30.0
+    start_tolerance: float = 0.15
+    start_timeout_s: float = 20.0
+    approach_speed: float = 0.5
+    lost_abort_s: float = 1.0
+    silent_s: float = 1.5
+    log_dir: str = "runs/flightday"
+
+    def __post_init__(self):
+        if [role for role, _ in self.drones] != list(ROLES_IN_ORDER):
+            raise ValueError(f"drones must name {list(ROLES_IN_ORDER)} in that order (the flights' runner and two "
+                             f"chasers), got {[r for r, _ in self.drones]}")
+        check_positive("rate_hz", self.rate_hz)
+        check_count("min_battery [%]", self.min_battery, maximum=100)
+        for name in ("max_episode_s", "start_tolerance", "start_timeout_s", "approach_speed",
+                     "lost_abort_s", "silent_s", "geofence_margin"):
+            check_positive(name, getattr(self, name))
+        FlightGeometry(angle=self.angle, point=self.point)  # checks both
+
+    @property
+    def roles(self) -> list[str]:
+        return [role for role, _ in self.drones]
+
+    def body(self, role: str) -> str:
+        return dict(self.bodies).get(role, role)
+
+
+def load_flight_day(path) -> FlightDayConfig:
+    """The flight-day YAML at ``path``, checked: unknown keys and bad values raise ValueError naming them."""
+    data = read_yaml(path, "flight-day")
+    if not isinstance(data, dict):
+        raise ValueError(f"flight-day file {path} must be a mapping, got {excerpt(data)}")
+    fields = {f.name for f in dataclasses.fields(FlightDayConfig)}
+    unknown = sorted(set(data) - fields)
+    if unknown:
+        raise ValueError(f"flight-day file {path}: unknown key(s) {unknown}; accepted: {sorted(fields)}")
+    try:
+        drones = data.get("drones")
+        if not isinstance(drones, dict) or not all(isinstance(v, dict) and "ip" in v for v in drones.values()):
+            raise ValueError("drones must map each role to {ip: ADDRESS, body: NAME, home: [x, y]}")
+        values = dict(data)
+        values["drones"] = tuple((role, str(d["ip"])) for role, d in drones.items())
+        values["bodies"] = tuple((role, str(d.get("body", role))) for role, d in drones.items())
+        values["homes"] = tuple(tuple(float(c) for c in d["home"]) for d in drones.values() if "home" in d)
+        mocap = dict(data.get("mocap") or {})
+        mocap["params"] = tuple(sorted((mocap.get("params") or {}).items()))
+        values["mocap"] = tuple(sorted(mocap.items()))
+        values["link"] = tuple(sorted((data.get("link") or {}).items()))
+        return FlightDayConfig(**values)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"flight-day file {path}: {exc}") from None
+
+
+def yaw_of(quaternion) -> float:
+    x, y, z, w = quaternion
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def world_to_body(velocity, yaw: float) -> tuple[float, float, float]:
+    """A world-frame velocity in the body yaw frame (FLU)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * velocity[0] + s * velocity[1], -s * velocity[0] + c * velocity[1], float(velocity[2])
+
+
+class FlightDay:
+    """Episodes of ``runner`` against ``chasers`` (policy specs as for `pb-pursuit eval`) with one connected
+    `TelloLink` per role in ``links`` and a `pb_pursuit.sim2real.mocap.MocapAdapter` ``mocap``."""
+
+    def __init__(self, config: FlightDayConfig, runner: str, chasers: str, links: dict, mocap):
+        self.config, self.links, self.mocap = config, links, mocap
+        self.game = GameConfig(n_chasers=2, arena=FLIGHT_ARENA, judge="distance", max_steps=max(
+            1, round(config.max_episode_s * config.rate_hz)))
+        self.geometry = FlightGeometry(angle=config.angle, point=config.point)
+        self.geometry.check(self.game)
+        view = SimpleNamespace(config=self.game, possible_agents=config.roles)
+        self.runner = Pilot(resolve_policy(policy_spec(runner, "runner"), self.game, "runner"), view, "runner")
+        self.chasers = Pilot(resolve_policy(policy_spec(chasers, "chaser"), self.game, "chaser"), view, "chaser")
+        self.specs = (runner, chasers)
+        self.twin = None  # the TelloTwin flown, when `open_flight_day` was asked for one
+        self.homes = config.homes
+        self.log_dir = Path(config.log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+
+    # ------------------------------------------------------------------ the day
+    def run(self, episodes: int, seed: int = 0) -> dict:
+        """Fly ``episodes`` episodes (episode e seeded with seed + e); returns the summary (module docstring)."""
+        check_count("episodes", episodes, minimum=1)
+        rows = []
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        previous = signal.signal(signal.SIGTERM, _interrupt) if _main_thread() else None
+        try:
+            for e in range(episodes):
+                rows.append(self.episode(seed + e, self.log_dir / f"{stamp}-episode{e:03d}.csv"))
+        except KeyboardInterrupt:
+            log.warning("flight day interrupted: every drone landed, %d episode(s) logged", len(rows))
+            raise
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+            if rows:
+                self._append_results(rows, seed)
+        return self.summary(rows, seed)
+
+    def summary(self, rows: list[dict], seed: int) -> dict:
+        done = [r for r in rows if r["outcome"] != "aborted"]
+        result = {"runner": self.specs[0], "chasers": self.specs[1], "n_chasers": 2, "scenario": "flight-geometry",
+                  "angle": self.config.angle, "seed": seed, "aborted": len(rows) - len(done)}
+        if done:
+            result.update(summarise(done))
+            result["per_episode"] = sorted(rows, key=lambda r: r["seed"])
+        else:
+            result.update(episodes=0, success_rate=None, success_interval=None, counts={}, per_episode=rows)
+        return result
+
+    def _append_results(self, rows, seed) -> None:
+        line = json.dumps(self.summary(rows, seed))
+        with open(self.log_dir / "results.jsonl", "a", encoding="utf-8") as handle:
+            handle.write(line + "\n")
+            handle.flush()
+            os.fsync(handle.fileno())
+
+    # ------------------------------------------------------------------ one episode
+    def episode(self, seed: int, log_path: Path) -> dict:
+        rng = np.random.default_rng(seed)
+        spawn = self.geometry.spawn(rng, self.game)
+        starts = np.vstack([spawn.runner, spawn.chasers])
+        row = {"seed": int(seed), "outcome": "aborted", "steps": 0, "min_chaser_distance": None, "reason": "",
+               "landed": False, "log": str(log_path)}
+        with open(log_path, "w", newline="", encoding="utf-8") as handle:
+            writer = _TickLog(handle, self.config.roles)
+            try:
+                self._preflight()
+                for role in self.config.roles:
+                    self.links[role].takeoff()
+                self._fly_to(starts, writer)
+                row.update(self._play(spawn.target, writer))
+                self._go_home(writer)
+            except (FlightAbort, TelloError) as exc:
+                row["reason"] = str(exc)
+                log.error("episode %d aborted: %s", seed, exc)
+            except KeyboardInterrupt:
+                row["reason"] = "interrupted (Ctrl-C or SIGTERM)"
+                log.error("episode %d interrupted: hovering and landing every drone", seed)
+                row["landed"] = self._land_all()
+                writer.close()
+                raise
+            row["landed"] = self._land_all()
+            writer.close()
+        return row
+
+    def _preflight(self) -> None:
+        for role, link in self.links.items():
+            try:
+                battery = int(link.query("battery?"))
+            except (TelloError, ValueError) as exc:
+                raise FlightAbort(f"preflight: {role} does not report its battery ({exc})") from None
+            if battery < self.config.min_battery:
+                raise FlightAbort(f"preflight: {role}'s battery is {battery}%, below {self.config.min_battery}%")
+        poses = self.mocap.poses()
+        lost = [role for role in self.config.roles if not poses[self.config.body(role)].valid]
+        if lost:
+            raise FlightAbort(f"preflight: mocap does not track {lost}")
+
+    def _measure(self):
+        """Positions, velocities, yaws (runner first), which bodies are seen, and the frame's arrival time."""
+        poses = self.mocap.poses()
+        arrived = time.perf_counter()
+        bodies = [self.config.body(role) for role in self.config.roles]
+        pos = np.array([poses[b].position for b in bodies])
+        vel = np.array([self.mocap.velocity(b) for b in bodies])
+        yaws = np.array([yaw_of(poses[b].quaternion) for b in bodies])
+        seen = np.array([poses[b].valid for b in bodies])
+        target = None
+        if self.config.target_body is not None:
+            box = poses.get(self.config.target_body)
+            target = box.position if box is not None and box.valid else None
+        return pos, vel, yaws, seen, target, arrived
+
+    def _go_home(self, writer) -> None:
+        """After an episode, every drone back over its home before the landing, so that none lands on another
+        (where that fails, they land where they are)."""
+        if not self.homes:
+            return
+        try:
+            self._fly_to(np.array([[x, y, HOME_HEIGHT] for x, y in self.homes]), writer, tolerance=0.25)
+        except FlightAbort as exc:
+            log.warning("not all drones got home (%s): landing where they are", exc)
+
+    def _fly_to(self, starts, writer, tolerance: float | None = None) -> None:
+        """Every drone to its start with a proportional approach at most ``approach_speed``, heading kept."""
+        tolerance = self.config.start_tolerance if tolerance is None else tolerance
+        deadline = time.monotonic() + self.config.start_timeout_s
+        ticker = _Ticker(self.config.rate_hz)
+        lost_since = {}
+        while True:
+            pos, _, yaws, seen, _, arrived = self._measure()
+            self._check_alive(seen, lost_since)
+            error = starts - pos
+            if np.all(np.linalg.norm(error[seen], axis=1) < tolerance) and seen.all():
+                return
+            if time.monotonic() > deadline:
+                raise FlightAbort(f"the drones did not reach their starts in {self.config.start_timeout_s} s")
+            sticks = []
+            for k, role in enumerate(self.config.roles):
+                command = np.clip(1.5 * error[k], -self.config.approach_speed, self.config.approach_speed)
+                body = world_to_body(command, yaws[k]) if seen[k] else (0.0, 0.0, 0.0)
+                sticks.append(self.links[role].send_velocity(*body, 0.0))
+            writer.tick(pos, yaws, sticks, arrived)
+            ticker.wait()
+
+    def _play(self, scenario_target, writer) -> dict:
+        referee = Referee(self.game)
+        pos, _, _, _, target, _ = self._measure()
+        target = scenario_target if target is None else target
+        referee.start(pos[0], target)
+        self.runner.reset()
+        self.chasers.reset()
+        ticker = _Ticker(self.config.rate_hz)
+        lost_since, closest = {}, math.inf
+        lo, hi = self.game.arena.bounds() + np.array([[1.0], [-1.0]]) * self.config.geofence_margin
+        speeds = self.game.speed_limits
+        for step in range(1, self.game.max_steps + 1):
+            pos, vel, yaws, seen, measured_target, arrived = self._measure()
+            target = measured_target if measured_target is not None else target
+            self._check_alive(seen, lost_since)
+            playing = [r for k, r in enumerate(self.config.roles) if k == 0 or referee.active[k]]
+            actions = self.runner.actions_at(["runner"], target, pos, vel, yaws)
+            actions.update(self.chasers.actions_at([r for r in playing if r != "runner"], target, pos, vel, yaws))
+            sticks = []
+            for k, role in enumerate(self.config.roles):
+                action = actions.get(role)
+                if action is None or not seen[k]:
+                    sticks.append(self.links[role].send_velocity(0.0, 0.0, 0.0, 0.0))
+                    continue
+                action = np.asarray(action, dtype=float)
+                if not np.all(np.isfinite(action)):
+                    raise FlightAbort(f"the {role} policy returned a non-finite action {action.tolist()}: nothing "
+                                      f"was sent from it")
+                yaw_rate = float(action[3]) * self.game.omega_max if len(action) > 3 else 0.0
+                sticks.append(self.links[role].send_velocity(*(action[:3] * speeds[k]).tolist(), yaw_rate))
+            writer.tick(pos, yaws, sticks, arrived)
+            closest = min([closest] + [float(np.linalg.norm(pos[k] - pos[0])) for k in range(1, 3)
+                                       if referee.active[k] and seen[k]])
+            outside = [(k, r) for k, r in enumerate(self.config.roles) if seen[k] and
+                       (np.any(pos[k] < lo) or np.any(pos[k] > hi))]
+            if any(k == 0 for k, _ in outside):
+                return self._ended("runner_crash", step, closest, "the runner left the geofence")
+            for k, role in outside:
+                if referee.active[k]:
+                    referee.active[k] = False
+                    log.warning("%s left the geofence: it hovers out of the game", role)
+            outcome = referee.judge([], pos, step).outcome
+            if outcome is not None:
+                return self._ended(outcome, step, closest, "")
+            ticker.wait()
+        return self._ended("timeout", self.game.max_steps, closest, "")
+
+    @staticmethod
+    def _ended(outcome, steps, closest, reason) -> dict:
+        return {"outcome": outcome, "steps": steps, "reason": reason,
+                "min_chaser_distance": None if math.isinf(closest) else round(closest, 6)}
+
+    def _check_alive(self, seen, lost_since) -> None:
+        """FlightAbort when a body has been lost for ``lost_abort_s`` or a drone's state stopped coming."""
+        now = time.monotonic()
+        for k, role in enumerate(self.config.roles):
+            if seen[k]:
+                lost_since.pop(role, None)
+            else:
+                since = lost_since.setdefault(role, now)
+                if now - since > self.config.lost_abort_s:
+                    raise FlightAbort(f"mocap lost {role} for more than {self.config.lost_abort_s} s")
+            received = self.links[role].state.get("received")
+            if received is not None and now - received > self.config.silent_s:
+                raise FlightAbort(f"{role} stopped answering (no state for {now - received:.1f} s)")
+
+    def _land_all(self) -> bool:
+        """Hover everyone, then land everyone; True when every drone confirmed its landing."""
+        for link in self.links.values():
+            try:
+                link.send_velocity(0.0, 0.0, 0.0, 0.0)
+            except OSError as exc:
+                log.error("hover to %s failed: %s", link.ip, exc)
+        landed = True
+        for role, link in self.links.items():
+            if not link.flying:
+                continue
+            try:
+                link.land()
+            except (TelloError, OSError) as exc:
+                landed = False
+                log.error("%s did not confirm its landing (%s): land it by hand", role, exc)
+        return landed
+
+
+@contextlib.contextmanager
+def open_flight_day(config: FlightDayConfig, runner: str, chasers: str, twin: bool = False, **twin_options):
+    """A connected `FlightDay`: links to the configured drones and their mocap, or with ``twin`` to a
+    `pb_pursuit.sim2real.twin.TelloTwin` of the flight room with the drones at their homes; everything is
+    closed on the way out (the drones were landed by the episodes)."""
+    from pb_pursuit.sim2real.mocap import MocapAdapter
+    from pb_pursuit.sim2real.tello_link import TelloLink
+
+    server, links = None, {}
+    try:
+        link_options = dict(config.link)
+        mocap_options = dict(config.mocap)
+        if twin:
+            from pb_pursuit.sim2real.twin import TelloTwin
+
+            homes = config.homes or tuple((x, y) for x, y in FLIGHT_HOMES)
+            server = TelloTwin(n_drones=len(config.roles), positions=[list(h) for h in homes], arena=FLIGHT_ARENA,
+                               state_port=link_options.get("state_port", 8890), **twin_options).start()
+            addresses = dict(zip(config.roles, server.addresses))
+            link_options["local_ip"] = "127.0.0.1"
+            names = {ip: config.body(role) for role, ip in addresses.items()}
+            mocap = MocapAdapter("twin", {"twin": server, "names": names},
+                                 stale_s=float(mocap_options.get("stale_s", 0.1)))
+        else:
+            addresses = dict(config.drones)
+            mocap = MocapAdapter(mocap_options.get("system", "vrpn"), dict(mocap_options.get("params", ())),
+                                 bodies=[config.body(r) for r in config.roles] + (
+                                     [config.target_body] if config.target_body else []),
+                                 up_axis=mocap_options.get("up_axis", "y"),
+                                 stale_s=float(mocap_options.get("stale_s", 0.1)))
+        for role in config.roles:
+            links[role] = TelloLink(addresses[role], **link_options)
+            links[role].connect()
+        day = FlightDay(config, runner, chasers, links, mocap)
+        day.twin = server
+        if twin:
+            day.homes = homes
+        yield day
+    finally:
+        for link in links.values():
+            link.close()
+        if server is not None:
+            server.close()
+
+
+class _TickLog:
+    """The per-tick CSV of an episode, flushed (and synced) every second."""
+
+    def __init__(self, handle, roles):
+        self.handle = handle
+        self.writer = csv.writer(handle)
+        header = ["t"]
+        for role in roles:
+            header += [f"{role}_{c}" for c in ("x", "y", "z", "yaw", "a", "b", "c", "d")]
+        self.writer.writerow(header + ["latency_ms"])
+        self.start = time.monotonic()
+        self.flushed = self.start
+
+    def tick(self, pos, yaws, sticks, arrived) -> None:
+        latency_ms = 1e3 * (time.perf_counter() - arrived)
+        row = [round(time.monotonic() - self.start, 4)]
+        for k, values in enumerate(sticks):
+            row += [round(float(v), 4) for v in pos[k]] + [round(float(yaws[k]), 4)] + list(values)
+        self.writer.writerow(row + [round(latency_ms, 3)])
+        if time.monotonic() - self.flushed >= 1.0:
+            self.close()
+            self.flushed = time.monotonic()
+
+    def close(self) -> None:
+        self.handle.flush()
+        os.fsync(self.handle.fileno())
+
+
+class _Ticker:
+    def __init__(self, rate_hz: float):
+        self.period, self.next = 1.0 / rate_hz, time.monotonic() + 1.0 / rate_hz
+
+    def wait(self) -> None:
+        delay = self.next - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        self.next = max(self.next + self.period, time.monotonic())
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()

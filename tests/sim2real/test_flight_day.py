@@ -1,0 +1,165 @@
+"""Flight days against the twin over real loopback sockets: the command, and every fault a flight floor has;
+each case ends with every drone hovering then landed, a log line saying what happened, and a complete log."""
+import csv
+import json
+import os
+import signal
+import socket
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pb_pursuit.cli import main
+from pb_pursuit.sim2real.flight_day import load_flight_day, open_flight_day
+
+CONFIG = Path(__file__).resolve().parents[2] / "sim2real" / "configs" / "flightday.yaml"
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@pytest.fixture
+def config_file(tmp_path):
+    text = CONFIG.read_text().replace("state_port: 8890", f"state_port: {free_port()}")
+    text = text.replace("log_dir: runs/flightday", f"log_dir: {tmp_path / 'logs'}")
+    text = text.replace("angle: null", "angle: 30")
+    path = tmp_path / "flightday.yaml"
+    path.write_text(text)
+    return path
+
+
+def read_log(path):
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_fly_twin_runs_a_flight_day_end_to_end(config_file, tmp_path, capsys):
+    out = tmp_path / "day.json"
+    code = main(["fly", "--config", str(config_file), "--twin", "--runner", "apf", "--chasers", "pid",
+                 "--episodes", "2", "--json", str(out)])
+    assert code == 0
+    result = json.loads(out.read_text())
+    assert result["episodes"] == 2 and sum(result["counts"].values()) == 2 and result["aborted"] == 0
+    assert 0.0 <= result["success_rate"] <= 1.0 and len(result["success_interval"]) == 2
+    for row in result["per_episode"]:
+        assert row["landed"] and row["outcome"] in result["counts"]
+        ticks = read_log(row["log"])
+        assert len(ticks) > 20 and {"runner_x", "chaser_1_d", "latency_ms"} <= set(ticks[0])
+        assert max(float(t["runner_z"]) for t in ticks) > 0.7  # it flew
+    results = (tmp_path / "logs" / "results.jsonl").read_text().splitlines()
+    assert json.loads(results[-1])["per_episode"] == result["per_episode"]
+
+
+def fly(config_file, runner="apf", chasers="pid", before=None, **twin_options):
+    """One episode on the twin; ``before(day)`` may plant a fault first. Returns (row, day's twin modes)."""
+    config = load_flight_day(config_file)
+    with open_flight_day(config, runner, chasers, twin=True, **twin_options) as day:
+        if before is not None:
+            before(day)
+        result = day.run(1, seed=0)
+        time.sleep(0.1)
+        modes = day.twin.modes()
+    return result["per_episode"][0], modes
+
+
+def test_a_fifth_of_the_datagrams_lost(config_file):
+    row, modes = fly(config_file, loss=0.2, seed=5)
+    assert row["outcome"] != "aborted" and row["landed"] and modes == ["landed"] * 3
+
+
+def when_playing(day, action):
+    """Run ``action(day)`` in a thread once the policies have started flying."""
+    original = day.runner.reset
+
+    def reset():
+        original()
+        threading.Thread(target=action, args=(day,), daemon=True).start()
+
+    day.runner.reset = reset
+
+
+class Hiding:
+    """A mocap that loses ``body`` for ``seconds`` from the first call after `start`."""
+
+    def __init__(self, mocap, body, seconds):
+        self.mocap, self.body, self.seconds, self.since = mocap, body, seconds, None
+
+    def start(self, day=None):
+        self.since = time.monotonic()
+
+    def poses(self):
+        poses = self.mocap.poses()
+        if self.since is not None and time.monotonic() - self.since < self.seconds:
+            pose = poses[self.body]
+            poses[self.body] = type(pose)(pose.position, pose.quaternion, pose.t, False)
+        return poses
+
+    def velocity(self, name):
+        return self.mocap.velocity(name)
+
+
+@pytest.mark.parametrize("seconds, aborted", [(0.2, False), (2.0, True)])
+def test_a_rigid_body_lost(config_file, caplog, seconds, aborted):
+    def plant(day):
+        day.mocap = Hiding(day.mocap, "chaser_0", seconds)
+        when_playing(day, day.mocap.start)
+
+    row, modes = fly(config_file, runner="straight", chasers="random", before=plant)
+    assert (row["outcome"] == "aborted") is aborted
+    if aborted:
+        assert "mocap lost chaser_0" in row["reason"] and "mocap lost chaser_0" in caplog.text
+    assert row["landed"] and modes == ["landed"] * 3
+
+
+def test_a_drone_that_stops_answering_mid_flight(config_file, caplog):
+    def plant(day):
+        when_playing(day, lambda d: (time.sleep(0.2), d.twin.silence(1)))
+
+    row, modes = fly(config_file, runner="straight", chasers="random", before=plant, auto_land_s=1.0)
+    assert row["outcome"] == "aborted" and "chaser_0 stopped answering" in row["reason"]
+    assert not row["landed"] and "chaser_0 did not confirm its landing" in caplog.text
+    assert modes[0] == modes[2] == "landed"
+    assert modes[1] in ("landing", "landed")  # it lands itself, as a Tello does after hearing nothing
+
+
+class NaNPolicy:
+    role, n_chasers, act_dim, frame = "chaser", 2, 4, "yaw"
+
+    def act(self, obs):
+        return np.full((len(obs), 4), np.nan, np.float32)
+
+
+def test_a_policy_that_returns_nan(config_file, caplog):
+    def plant(day):
+        day.chasers.policy = NaNPolicy()
+
+    row, modes = fly(config_file, before=plant)
+    assert row["outcome"] == "aborted" and "non-finite" in row["reason"] and "nothing was sent" in caplog.text
+    assert row["landed"] and modes == ["landed"] * 3
+
+
+def test_sigint_in_the_middle_of_an_episode(config_file):
+    config = load_flight_day(config_file)
+    with open_flight_day(config, "straight", "random", twin=True) as day:
+        when_playing(day, lambda d: (time.sleep(0.3), os.kill(os.getpid(), signal.SIGINT)))
+        with pytest.raises(KeyboardInterrupt):
+            day.run(3, seed=0)
+        time.sleep(0.1)
+        assert day.twin.modes() == ["landed"] * 3
+    logs = sorted((Path(config.log_dir)).glob("*.csv"))
+    assert len(logs) == 1 and len(read_log(logs[0])) > 5  # complete: every row parses
+    summary = json.loads((Path(config.log_dir) / "results.jsonl").read_text().splitlines()[-1])
+    assert summary["per_episode"][0]["reason"].startswith("interrupted")
+
+
+def test_a_bad_flight_day_file_is_refused(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(CONFIG.read_text().replace("rate_hz: 50", "rate_hz: 50\nrate: 10"))
+    assert main(["fly", "--config", str(bad), "--twin"]) == 2
+    assert "unknown key(s) ['rate']" in " ".join(capsys.readouterr().out.split())
