@@ -1,7 +1,16 @@
-"""Sim2Real, installed as ``pb_pursuit.sim2real``: the Tello SDK command link, the motion-capture adapter, the
-AprilTag target localizer, the flight-day runner and a Tello/mocap digital twin, so that the same policies fly
-in simulation and on hardware.
+"""Sim2Real, installed as ``pb_pursuit.sim2real``: the same policies fly the simulator and Tello EDU drones.
 
-Empty for now: the sim2real issue fills it. It uses the policies, the parameters, the flight-log format and,
-for the twin only, the Simulator; nothing but the command line (lazily) imports it.
+    from pb_pursuit.sim2real import TelloLink, MocapAdapter, TagLocalizer, TelloTwin
+
+Modules: `protocol` (the SDK 2.0 text: sticks, state string), `tello_link` (one drone over UDP, with its
+watchdog and keepalive), `mocap` (motion capture in the gym's frame), `tag_localizer` (the target box from its
+AprilTags), `flight_day` (episodes on real drones, safe whatever happens; `pb-pursuit fly`) and `twin` (simulated
+Tellos speaking SDK 2.0 on loopback; `pb-pursuit twin`, `pb-pursuit fly --twin`). Only the twin's constructor
+imports the simulator (PyBullet); nothing but the command line (lazily) imports this package.
 """
+from pb_pursuit.sim2real.mocap import MocapAdapter, Pose
+from pb_pursuit.sim2real.tag_localizer import TagLocalizer, tello_camera_matrix
+from pb_pursuit.sim2real.tello_link import TelloError, TelloLink
+from pb_pursuit.sim2real.twin import TelloTwin
+
+__all__ = ["MocapAdapter", "Pose", "TagLocalizer", "TelloError", "TelloLink", "TelloTwin", "tello_camera_matrix"]
