@@ -34,6 +34,7 @@ import logging
 import math
 import os
 import signal
+import threading
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -165,9 +166,9 @@ class FlightDay:
         previous = signal.signal(signal.SIGTERM, _interrupt) if _main_thread() else None
         try:
             for e in range(episodes):
-                rows.append(self.episode(seed + e, self.log_dir / f"{stamp}-episode{e:03d}.csv"))
+                self.episode(seed + e, self.log_dir / f"{stamp}-episode{e:03d}.csv", rows)
         except KeyboardInterrupt:
-            log.warning("flight day interrupted: every drone landed, %d episode(s) logged", len(rows))
+            log.warning("flight day interrupted: every drone sent to land, %d episode(s) logged", len(rows))
             raise
         finally:
             if previous is not None:
@@ -195,18 +196,20 @@ class FlightDay:
             os.fsync(handle.fileno())
 
     # ------------------------------------------------------------------ one episode
-    def episode(self, seed: int, log_path: Path) -> dict:
+    def episode(self, seed: int, log_path: Path, rows: list) -> dict:
+        """Fly episode ``seed``, logging to ``log_path``; its row is appended to ``rows`` at once and completed
+        as it goes, so that an interrupted episode is reported too."""
         rng = np.random.default_rng(seed)
         spawn = self.geometry.spawn(rng, self.game)
         starts = np.vstack([spawn.runner, spawn.chasers])
         row = {"seed": int(seed), "outcome": "aborted", "steps": 0, "min_chaser_distance": None, "reason": "",
                "landed": False, "log": str(log_path)}
+        rows.append(row)
         with open(log_path, "w", newline="", encoding="utf-8") as handle:
             writer = _TickLog(handle, self.config.roles)
             try:
                 self._preflight()
-                for role in self.config.roles:
-                    self.links[role].takeoff()
+                self._together("takeoff")
                 self._fly_to(starts, writer)
                 row.update(self._play(spawn.target, writer))
                 self._go_home(writer)
@@ -356,16 +359,38 @@ class FlightDay:
                 link.send_velocity(0.0, 0.0, 0.0, 0.0)
             except OSError as exc:
                 log.error("hover to %s failed: %s", link.ip, exc)
-        landed = True
+        now, failures = time.monotonic(), {}
         for role, link in self.links.items():
-            if not link.flying:
-                continue
+            received = link.state.get("received")
+            if link.flying and received is not None and now - received > self.config.silent_s:
+                link.land(wait=False)  # it cannot confirm: do not hold the others up waiting for it
+                failures[role] = f"silent for {now - received:.1f} s, land sent unconfirmed"
+        failures.update(self._together("land", only_flying=True))
+        for role, exc in failures.items():
+            log.error("%s did not confirm its landing (%s): land it by hand", role, exc)
+        return not failures
+
+    def _together(self, command: str, only_flying: bool = False) -> dict:
+        """``takeoff`` or ``land`` on every drone at once (each waits for its own "ok"); {role: error} of those
+        that failed. A failed takeoff raises the first error, after the others have answered."""
+        failures = {}
+
+        def one(role, link):
             try:
-                link.land()
+                getattr(link, command)()
             except (TelloError, OSError) as exc:
-                landed = False
-                log.error("%s did not confirm its landing (%s): land it by hand", role, exc)
-        return landed
+                failures[role] = exc
+
+        threads = [threading.Thread(target=one, args=item, daemon=True) for item in self.links.items()
+                   if not only_flying or item[1].flying]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        if command == "takeoff" and failures:
+            role, exc = next(iter(failures.items()))
+            raise FlightAbort(f"{role} did not take off ({exc})")
+        return failures
 
 
 @contextlib.contextmanager

@@ -30,7 +30,7 @@ from pb_pursuit.common.checks import check_count, check_positive
 from pb_pursuit.sim2real import protocol
 
 log = logging.getLogger(__name__)
-CONTROL_TIMEOUTS = {"takeoff": 20.0, "land": 20.0}  # seconds; other commands: ``timeout_s``
+CONTROL_TIMEOUTS = {"takeoff": 8.0, "land": 10.0}  # seconds per try (a Tello takes 3-6 s); others: ``timeout_s``
 
 
 class TelloError(RuntimeError):
@@ -175,9 +175,15 @@ class TelloLink:
         self._control("takeoff")
         self.flying = True
 
-    def land(self) -> None:
+    def land(self, wait: bool = True) -> None:
+        """Land; with ``wait`` (the default) until the drone says "ok", else (a drone that no longer answers)
+        the command is sent three times and not waited for."""
         self._send_rc((0, 0, 0, 0))
-        self._control("land")
+        if wait:
+            self._control("land")
+        else:
+            for _ in range(3):
+                self._send(b"land")
         self.flying = False
 
     def emergency(self) -> None:

@@ -16,7 +16,7 @@ link:
   yaw_full_scale: 1.75      # rad/s at full stick
   state_port: 8890
   watchdog_s: 0.3           # hover when no velocity comes for this long
-  timeout_s: 0.5            # per try of a command (takeoff and land: 20 s)
+  timeout_s: 0.5            # per try of a command (takeoff: 8 s, land: 10 s)
   retries: 5                # tries of a command on a lossy link
 rate_hz: 50                 # the policy loop
 angle: null                 # the chasers' line [deg]: one of 60, 40, 30, 22.5, 15, 10, or null to draw

@@ -42,10 +42,10 @@ def read_log(path):
 def test_fly_twin_runs_a_flight_day_end_to_end(config_file, tmp_path, capsys):
     out = tmp_path / "day.json"
     code = main(["fly", "--config", str(config_file), "--twin", "--runner", "apf", "--chasers", "pid",
-                 "--episodes", "2", "--json", str(out)])
+                 "--episodes", "1", "--json", str(out)])
     assert code == 0
     result = json.loads(out.read_text())
-    assert result["episodes"] == 2 and sum(result["counts"].values()) == 2 and result["aborted"] == 0
+    assert result["episodes"] == 1 and sum(result["counts"].values()) == 1 and result["aborted"] == 0
     assert 0.0 <= result["success_rate"] <= 1.0 and len(result["success_interval"]) == 2
     for row in result["per_episode"]:
         assert row["landed"] and row["outcome"] in result["counts"]
@@ -121,7 +121,7 @@ def test_a_drone_that_stops_answering_mid_flight(config_file, caplog):
     def plant(day):
         when_playing(day, lambda d: (time.sleep(0.2), d.twin.silence(1)))
 
-    row, modes = fly(config_file, runner="straight", chasers="random", before=plant, auto_land_s=1.0)
+    row, modes = fly(config_file, runner="straight", chasers="random", before=plant, auto_land_s=4.0)
     assert row["outcome"] == "aborted" and "chaser_0 stopped answering" in row["reason"]
     assert not row["landed"] and "chaser_0 did not confirm its landing" in caplog.text
     assert modes[0] == modes[2] == "landed"

@@ -59,7 +59,7 @@ def test_the_watchdog_hovers_a_drone_whose_velocities_stop(state_port):
         with link_to(twin, 0, watchdog_s=0.2) as link:
             link.takeoff()
             link.send_velocity(0.6, 0.0, 0.0, 0.0)
-            assert twin.drones[0].commands["rc"] == 1
+            assert wait_for(lambda: twin.drones[0].current == (0, 30, 0, 0), timeout=1.0)  # the drone flies it
             assert wait_for(lambda: twin.drones[0].current == (0, 0, 0, 0) and twin.drones[0].commands["rc"] >= 2,
                             timeout=2.0)
             assert link.sticks_sent == (0, 0, 0, 0)
