@@ -153,6 +153,7 @@ class FlightDay:
         self.chasers = Pilot(resolve_policy(policy_spec(chasers, "chaser"), self.game, "chaser"), view, "chaser")
         self.specs = (runner, chasers)
         self.twin = None  # the TelloTwin flown, when `open_flight_day` was asked for one
+        self.latencies_ms: list[float] = []  # every tick's loop latency this flight day
         self.homes = config.homes
         self.log_dir = Path(config.log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -180,7 +181,8 @@ class FlightDay:
     def summary(self, rows: list[dict], seed: int) -> dict:
         done = [r for r in rows if r["outcome"] != "aborted"]
         result = {"runner": self.specs[0], "chasers": self.specs[1], "n_chasers": 2, "scenario": "flight-geometry",
-                  "angle": self.config.angle, "seed": seed, "aborted": len(rows) - len(done)}
+                  "angle": self.config.angle, "seed": seed, "aborted": len(rows) - len(done),
+                  "loop_latency_ms": _percentiles(self.latencies_ms)}
         if done:
             result.update(summarise(done))
             result["per_episode"] = sorted(rows, key=lambda r: r["seed"])
@@ -206,7 +208,7 @@ class FlightDay:
                "landed": False, "log": str(log_path)}
         rows.append(row)
         with open(log_path, "w", newline="", encoding="utf-8") as handle:
-            writer = _TickLog(handle, self.config.roles)
+            writer = _TickLog(handle, self.config.roles, self.latencies_ms)
             try:
                 self._preflight()
                 self._together("takeoff")
@@ -441,8 +443,8 @@ def open_flight_day(config: FlightDayConfig, runner: str, chasers: str, twin: bo
 class _TickLog:
     """The per-tick CSV of an episode, flushed (and synced) every second."""
 
-    def __init__(self, handle, roles):
-        self.handle = handle
+    def __init__(self, handle, roles, latencies: list):
+        self.handle, self.latencies = handle, latencies
         self.writer = csv.writer(handle)
         header = ["t"]
         for role in roles:
@@ -453,6 +455,7 @@ class _TickLog:
 
     def tick(self, pos, yaws, sticks, arrived) -> None:
         latency_ms = 1e3 * (time.perf_counter() - arrived)
+        self.latencies.append(latency_ms)
         row = [round(time.monotonic() - self.start, 4)]
         for k, values in enumerate(sticks):
             row += [round(float(v), 4) for v in pos[k]] + [round(float(yaws[k]), 4)] + list(values)
@@ -475,6 +478,15 @@ class _Ticker:
         if delay > 0:
             time.sleep(delay)
         self.next = max(self.next + self.period, time.monotonic())
+
+
+def _percentiles(values) -> dict | None:
+    """p50, p99 and max of the loop latencies [ms] (None before any tick)."""
+    if not values:
+        return None
+    p50, p99 = np.percentile(values, [50, 99])
+    return {"p50": round(float(p50), 3), "p99": round(float(p99), 3), "max": round(float(max(values)), 3),
+            "ticks": len(values)}
 
 
 def _interrupt(signum, frame):

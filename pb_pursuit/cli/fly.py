@@ -38,5 +38,9 @@ def run(args) -> int:
              "reason": r["reason"], "log": r["log"]} for r in result["per_episode"]]
     title = f"{args.runner} runner vs {args.chasers} chasers, flight geometry{' (twin)' if args.twin else ''}"
     console.print(results_table(title, rows))
+    latency = result["loop_latency_ms"]
+    if latency:
+        console.print(f"loop latency (mocap frame to sticks), {latency['ticks']} ticks: p50 {latency['p50']:.3f} ms, "
+                      f"p99 {latency['p99']:.3f} ms, max {latency['max']:.3f} ms")
     write_result(args, result)
     return 0

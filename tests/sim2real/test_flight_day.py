@@ -47,6 +47,8 @@ def test_fly_twin_runs_a_flight_day_end_to_end(config_file, tmp_path, capsys):
     result = json.loads(out.read_text())
     assert result["episodes"] == 1 and sum(result["counts"].values()) == 1 and result["aborted"] == 0
     assert 0.0 <= result["success_rate"] <= 1.0 and len(result["success_interval"]) == 2
+    latency = result["loop_latency_ms"]
+    assert 0 < latency["p50"] <= latency["p99"] <= latency["max"] and latency["ticks"] > 20
     for row in result["per_episode"]:
         assert row["landed"] and row["outcome"] in result["counts"]
         ticks = read_log(row["log"])
