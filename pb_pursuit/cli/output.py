@@ -13,11 +13,12 @@ from rich.progress import Progress
 from pb_pursuit.common.atomic_write import write_json
 
 console = Console()
+errors = Console(stderr=True)
 
 
 def fail(exc: Exception) -> int:
-    """Report a refused command in red (as written, never as rich markup) and return exit status 2."""
-    console.print(f"[red]{escape(str(exc))}[/red]")
+    """Report a refused command in red on stderr (as written, never as rich markup) and return exit status 2."""
+    errors.print(f"[red]{escape(str(exc))}[/red]")
     return 2
 
 

@@ -6,6 +6,7 @@ renamed onto it, so a reader never sees half a file and a failed write leaves th
 from __future__ import annotations
 
 import contextlib
+import glob
 import json
 import os
 import tempfile
@@ -24,13 +25,38 @@ def _umask() -> int:
 _FILE_MODE = 0o666 & ~_umask()
 
 
+def remove_orphans(target: Path) -> list[Path]:
+    """Remove the temporary files of ``target`` left by writers that no longer run; returns what was removed."""
+    removed = []
+    for candidate in target.parent.glob(f"{glob.escape(target.stem)}.*-*.tmp{glob.escape(target.suffix)}"):
+        pid = candidate.name[len(target.stem) + 1:].split("-", 1)[0]
+        if not pid.isdigit() or _alive(int(pid)):
+            continue
+        with contextlib.suppress(FileNotFoundError):
+            candidate.unlink()
+            removed.append(candidate)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
     """Yield a fresh temporary path in ``target``'s folder (created if missing) to write the file to.
 
     The name is unique (tempfile), so concurrent writers of one target never share a temporary file, and it ends
     in the target's suffix, so writers that pick the format by suffix (matplotlib ``savefig``,
-    ``cv2.VideoWriter``) still work: ``tello.png`` is written as ``tello.<random>.tmp.png``. When the block
+    ``cv2.VideoWriter``) still work: ``tello.png`` is written as ``tello.<pid>-<random>.tmp.png``. A writer
+    killed outright (SIGKILL, a power cut) cannot remove its temporary file: the next write of the same target
+    removes those whose process is gone (`remove_orphans`). When the block
     ends without an error the temporary file is renamed onto ``target`` (``os.replace``: atomic within one
     filesystem, replacing an existing file); on any exception it is removed and the exception propagates.
     """
@@ -40,7 +66,9 @@ def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
     if target.is_dir() or not target.name:
         raise ValueError(f"target must be a file path, got the folder {str(target)!r}")
     target.parent.mkdir(parents=True, exist_ok=True)
-    handle, name = tempfile.mkstemp(dir=target.parent, prefix=target.stem + ".", suffix=".tmp" + target.suffix)
+    remove_orphans(target)
+    handle, name = tempfile.mkstemp(dir=target.parent, prefix=f"{target.stem}.{os.getpid()}-",
+                                    suffix=".tmp" + target.suffix)
     os.close(handle)
     temporary = Path(name)
     try:

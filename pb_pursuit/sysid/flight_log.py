@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from pb_pursuit.common.atomic_write import atomic_path
+from pb_pursuit.common.yaml_files import excerpt
 
 log = logging.getLogger(__name__)
 
@@ -160,7 +161,30 @@ def read_log(path: str | Path) -> FlightLog:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"flight log {path} does not exist")
-    with open(path, newline="") as handle:
+    try:
+        rows = _read_rows(path)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"flight log {path} is not UTF-8 text (byte {exc.start}); save it as UTF-8 CSV") from None
+    except csv.Error as exc:  # a field past the csv module's limit (128 kB), a NUL byte, an open quote
+        raise ValueError(f"flight log {path} is not a readable CSV: {excerpt(str(exc))}") from None
+    if not rows:
+        raise ValueError(f"flight log {path} has a header but no rows")
+    table = np.array(rows, dtype=object)
+    values = {name: _column(table[:, col], name, path, integer=name in RC_COLUMNS)
+              for col, name in enumerate(COLUMNS) if name != "drone"}
+    arrays = {"t": values["t"], "drone": table[:, 1].astype(str)}
+    for name, columns in (("rc", RC_COLUMNS), ("cmd", CMD_COLUMNS), ("pos", POS_COLUMNS), ("quat", QUAT_COLUMNS)):
+        arrays[name] = np.column_stack([values[c] for c in columns])
+    try:
+        validate(**arrays, first_line=2)
+    except ValueError as exc:
+        raise ValueError(f"flight log {path}: {exc}") from None
+    return FlightLog(**arrays)
+
+
+def _read_rows(path: Path) -> list:
+    """The rows of the known columns, in COLUMNS order (a UTF-8 CSV, a byte-order mark allowed)."""
+    with open(path, newline="", encoding="utf-8-sig") as handle:
         reader = csv.reader(handle)
         header = next(reader, None)
         if header is None:
@@ -179,19 +203,7 @@ def read_log(path: str | Path) -> FlightLog:
             if len(row) != len(header):
                 raise ValueError(f"flight log {path}, line {line}: {len(row)} fields, the header has {len(header)}")
             rows.append([row[i].strip() for i in index])
-    if not rows:
-        raise ValueError(f"flight log {path} has a header but no rows")
-    table = np.array(rows, dtype=object)
-    values = {name: _column(table[:, col], name, path, integer=name in RC_COLUMNS)
-              for col, name in enumerate(COLUMNS) if name != "drone"}
-    arrays = {"t": values["t"], "drone": table[:, 1].astype(str)}
-    for name, columns in (("rc", RC_COLUMNS), ("cmd", CMD_COLUMNS), ("pos", POS_COLUMNS), ("quat", QUAT_COLUMNS)):
-        arrays[name] = np.column_stack([values[c] for c in columns])
-    try:
-        validate(**arrays, first_line=2)
-    except ValueError as exc:
-        raise ValueError(f"flight log {path}: {exc}") from None
-    return FlightLog(**arrays)
+    return rows
 
 
 def _column(cells, name, path, integer):
@@ -201,7 +213,8 @@ def _column(cells, name, path, integer):
             out[row] = int(cell) if integer else float(cell)
         except ValueError:
             kind = "an integer" if integer else "a number"
-            raise ValueError(f"flight log {path}, column {name!r}, line {row + 2}: {cell!r} is not {kind}") from None
+            raise ValueError(f"flight log {path}, column {name!r}, line {row + 2}: {excerpt(cell)} is not "
+                             f"{kind}") from None
     return out
 
 

@@ -90,4 +90,4 @@ def test_the_command_line_offers_what_the_library_accepts():
 def test_bench_with_a_missing_floor_script_names_it(tmp_path, capsys):
     missing = tmp_path / "nope.py"
     assert main(["bench", "--floor", str(missing), "--repeats", "1"]) == 2
-    assert "nope.py does not exist" in capsys.readouterr().out.replace("\n", "")
+    assert "nope.py does not exist" in capsys.readouterr().err.replace("\n", "")

@@ -16,7 +16,7 @@ def test_calibrate_refuses_to_write_its_json_over_the_flight_log(tmp_path, capsy
     log = tmp_path / "flight.csv"
     log.write_text("t,drone\n")
     assert main(["calibrate", str(log), "--json", str(log), "--out", str(tmp_path / "cal")]) == 2
-    assert "is the input" in " ".join(capsys.readouterr().out.split())
+    assert "is the input" in " ".join(capsys.readouterr().err.split())
     assert log.read_text() == "t,drone\n" and not (tmp_path / "cal").exists()
 
 
@@ -25,7 +25,7 @@ def test_calibrate_refuses_a_json_that_is_its_own_yaml(tmp_path, capsys):
     log.write_text("t,drone\n")
     out = tmp_path / "cal"
     assert main(["calibrate", str(log), "--out", str(out), "--json", str(out / "tello.yaml")]) == 2
-    assert "one would overwrite the other" in " ".join(capsys.readouterr().out.split())
+    assert "one would overwrite the other" in " ".join(capsys.readouterr().err.split())
 
 
 @pytest.mark.parametrize("argv", [
@@ -39,6 +39,6 @@ def test_calibrate_refuses_a_json_that_is_its_own_yaml(tmp_path, capsys):
 def test_outputs_under_a_file_or_onto_a_folder_are_refused_before_the_work(tmp_path, blocker, capsys, argv):
     argv = [a.format(blocker=blocker, tmp=tmp_path) for a in argv]
     assert main(argv) == 2
-    message = " ".join(capsys.readouterr().out.split())
+    message = " ".join(capsys.readouterr().err.split())
     assert "is a file, not a folder" in message or "is a folder" in message
     assert blocker.read_text() == "keep me"

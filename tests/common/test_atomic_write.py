@@ -126,3 +126,30 @@ def test_bad_targets_are_refused_before_any_file_is_made(tmp_path):
     with pytest.raises(ValueError, match="target must be a file path, got the folder"):
         write_text(tmp_path, "x")
     assert names(tmp_path) == []
+
+
+def test_a_killed_writers_temporary_is_removed_by_the_next_write(tmp_path):
+    """SIGKILL during a write leaves the temporary beside the target; the next write of it removes it, and never
+    one of a writer still running."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    target = tmp_path / "frame.png"
+    script = ("import sys, time\nfrom pb_pursuit.common.atomic_write import atomic_path\n"
+              "with atomic_path(sys.argv[1]) as t:\n    t.write_bytes(b'half')\n    print(t, flush=True)\n"
+              "    time.sleep(60)\n")
+    child = subprocess.Popen([sys.executable, "-c", script, str(target)], stdout=subprocess.PIPE, text=True)
+    orphan = Path(child.stdout.readline().strip())
+    os.kill(child.pid, signal.SIGKILL)
+    child.wait()
+    child.stdout.close()
+    assert orphan.exists() and orphan.name.startswith(f"frame.{child.pid}-") and orphan.name.endswith(".tmp.png")
+    with atomic_path(target) as live:  # a writer of this process, still running: its file is left alone
+        live.write_bytes(b"x")
+        write_text(target, "whole")
+        assert live.exists()
+    assert not orphan.exists() and target.read_text() == "x"  # the outer writer renamed last
+    assert names(tmp_path) == ["frame.png"]

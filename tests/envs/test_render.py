@@ -158,10 +158,10 @@ def test_view_records_an_mp4_headless(tmp_path):
 
 def test_view_refuses_bad_options_before_flying(tmp_path, monkeypatch, capsys):
     assert main(["view", "--video", str(tmp_path / "out.avi")]) == 2
-    assert "must be a path ending in .mp4" in capsys.readouterr().out
+    assert "must be a path ending in .mp4" in capsys.readouterr().err
     assert main(["view", "--video", str(tmp_path / "out.mp4"), "--every", "0"]) == 2
-    assert "every must be an integer >= 1" in capsys.readouterr().out
+    assert "every must be an integer >= 1" in capsys.readouterr().err
     monkeypatch.setitem(sys.modules, "cv2", None)  # as if OpenCV were not installed
     assert main(["view", "--video", str(tmp_path / "out.mp4")]) == 2
-    assert "pip install opencv-python-headless" in capsys.readouterr().out.replace("\n", "")
+    assert "pip install opencv-python-headless" in capsys.readouterr().err.replace("\n", "")
     assert not list(tmp_path.iterdir())

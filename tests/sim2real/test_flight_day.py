@@ -164,4 +164,4 @@ def test_a_bad_flight_day_file_is_refused(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text(CONFIG.read_text().replace("rate_hz: 50", "rate_hz: 50\nrate: 10"))
     assert main(["fly", "--config", str(bad), "--twin"]) == 2
-    assert "unknown key(s) ['rate']" in " ".join(capsys.readouterr().out.split())
+    assert "unknown key(s) ['rate']" in " ".join(capsys.readouterr().err.split())

@@ -376,7 +376,7 @@ def test_cli_calibrate_reports_a_bad_log(tmp_path, capsys):
     path = tmp_path / "bad.csv"
     path.write_text("t,drone\n0,1\n")
     assert main(["calibrate", str(path), "--out", str(tmp_path / "cal")]) == 2
-    assert "lacks the column(s)" in capsys.readouterr().out
+    assert "lacks the column(s)" in " ".join(capsys.readouterr().err.split())
     assert not (tmp_path / "cal").exists()
 
 
