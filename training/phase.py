@@ -15,7 +15,8 @@ from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from pb_pursuit.common.atomic_write import atomic_path, write_json
+from pb_pursuit.common.atomic_write import write_json
+from pb_pursuit.policies.files import save_sb3
 from pb_pursuit.training import ppo, team_envs
 from pb_pursuit.training.recipe import Recipe
 from pb_pursuit.training.run_dir import (
@@ -92,7 +93,7 @@ def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_p
         started = time.monotonic()
 
         def save():
-            _save_learner(checkpoint, model, venv)
+            _save_learner(checkpoint, model, venv, _contract(recipe, phase))
             write_json(checkpoint / PROGRESS, {"steps": int(model.num_timesteps), "episodes": episodes,
                                                "wall_s": wall_before + time.monotonic() - started})
 
@@ -102,7 +103,7 @@ def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_p
             model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name=phase.name,
                         progress_bar=False)
         wall = wall_before + time.monotonic() - started
-        _save_learner(folder, model, venv)
+        _save_learner(folder, model, venv, _contract(recipe, phase))
         statistics = team_envs.statistics_of(venv)
         contract = _contract(recipe, phase)
         ppo.export_policy(model, folder / f"{phase.team}.onnx", statistics, **contract)
@@ -163,11 +164,11 @@ def _load(recipe: Recipe, path: Path, venv):
     return algorithm.load(path, env=venv, device=recipe.ppo.device, custom_objects=custom)
 
 
-def _save_learner(folder: Path, model, venv) -> None:
-    folder.mkdir(parents=True, exist_ok=True)
-    with atomic_path(folder / MODEL) as temporary, open(temporary, "wb") as handle:
-        model.save(handle)  # a file object: given a path without ".zip", SB3 would append one
-    save_statistics(folder / STATISTICS, team_envs.statistics_of(venv))
+def _save_learner(folder: Path, model, venv, contract: dict) -> None:
+    """The model (with its contract and observation statistics inside, `save_sb3`) and the statistics."""
+    statistics = team_envs.statistics_of(venv)
+    save_sb3(model, folder / MODEL, normalization=statistics, **contract)
+    save_statistics(folder / STATISTICS, statistics)
 
 
 def _read_progress(checkpoint: Path) -> dict | None:

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from pb_pursuit.common.atomic_write import atomic_path
 from pb_pursuit.eval.evaluate import evaluate
+from pb_pursuit.policies.files import save_sb3
 from pb_pursuit.training import ppo, team_envs
 from pb_pursuit.training.phase import MODEL, STATISTICS, Phase, _load, train_phase
 from pb_pursuit.training.recipe import Recipe, load_recipe
@@ -181,14 +182,12 @@ def _widen_cold_start(run: RunDirectory, recipe: Recipe, n_chasers: int) -> None
         normalized = team_envs.normalized(venv, recipe, statistics)
         model = ppo.build_model(recipe.ppo, normalized, recipe.seed)
         ppo.warm_start(model, previous.policy.state_dict(), index)
-        folder.mkdir(parents=True, exist_ok=True)
-        with atomic_path(folder / MODEL) as temporary, open(temporary, "wb") as handle:
-            model.save(handle)
-        save_statistics(folder / STATISTICS, statistics)
         settings = recipe.game_settings
-        ppo.export_policy(model, folder / "runner.onnx", statistics, role="runner", n_chasers=n_chasers,
-                          frame=settings.get("frame", "yaw"), velocities=bool(settings.get("velocities", False)),
-                          history=int(settings.get("history", 1)))
+        contract = {"role": "runner", "n_chasers": n_chasers, "frame": settings.get("frame", "yaw"),
+                    "velocities": bool(settings.get("velocities", False)), "history": int(settings.get("history", 1))}
+        save_sb3(model, folder / MODEL, normalization=statistics, **contract)
+        save_statistics(folder / STATISTICS, statistics)
+        ppo.export_policy(model, folder / "runner.onnx", statistics, **contract)
     finally:
         venv.close()
     s0 = run.finished("S0")

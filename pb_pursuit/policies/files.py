@@ -143,6 +143,59 @@ def export_sb3(model, path, role: str, n_chasers: int, frame: str, velocities: b
     return save_onnx(proto, path)
 
 
+CONTRACT_ENTRY = "pb_pursuit_contract.json"  # inside an SB3 zip saved by `save_sb3`
+
+
+def save_sb3(model, path, role: str, n_chasers: int, frame: str, velocities: bool = False, history: int = 1,
+             normalization: dict | None = None) -> Path:
+    """Save a stable-baselines3 model as its .zip with the policy contract (and any VecNormalize observation
+    statistics, which its network expects applied) added as ``pb_pursuit_contract.json``, atomically: loaded
+    by `load`, such a zip is refused for a role or game it was not made for, and normalises its observations."""
+    import json
+    import zipfile
+
+    obs_dim, act_dim = _sb3_widths(model.observation_space, model.action_space)
+    contract = check_contract(role, n_chasers, act_dim, frame, obs_dim, velocities, history)
+    if normalization is not None:
+        contract["normalization"] = {"mean": check_array("normalization mean", normalization["mean"],
+                                                         (obs_dim,)).tolist(),
+                                     "var": check_array("normalization var", normalization["var"],
+                                                        (obs_dim,)).tolist(),
+                                     "epsilon": float(normalization["epsilon"]), "clip": float(normalization["clip"])}
+    target = Path(path)
+    with atomic_path(target) as temporary:
+        with open(temporary, "wb") as handle:
+            model.save(handle)  # a file object: given a path without ".zip", SB3 would append one
+        with zipfile.ZipFile(temporary, "a") as archive:
+            archive.writestr(CONTRACT_ENTRY, json.dumps(contract))
+    return target
+
+
+def read_sb3_contract(path) -> dict | None:
+    """The contract `save_sb3` stored in the zip at ``path``, or None for a plain SB3 zip."""
+    import json
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            if CONTRACT_ENTRY not in archive.namelist():
+                return None
+            data = json.loads(archive.read(CONTRACT_ENTRY).decode("utf-8"))
+    except zipfile.BadZipFile:
+        raise ValueError(f"{path} is not a zip file (a stable-baselines3 model is a .zip archive)") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: unreadable {CONTRACT_ENTRY} ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: {CONTRACT_ENTRY} is not a mapping")
+    normalization = data.pop("normalization", None)
+    try:
+        contract = check_contract(**data)
+    except TypeError as exc:
+        raise ValueError(f"{path}: {CONTRACT_ENTRY} has the wrong fields ({exc})") from None
+    contract["normalization"] = normalization
+    return contract
+
+
 def _sb3_widths(observation_space, action_space) -> tuple[int, int]:
     for name, space in (("observation", observation_space), ("action", action_space)):
         if len(getattr(space, "shape", ()) or ()) != 1:
@@ -253,24 +306,38 @@ class OnnxPolicy(FilePolicy):
 class SB3Policy(FilePolicy):
     """A stable-baselines3 model (.zip), acting deterministically on the CPU.
 
-    The zip records its spaces but not the observation options: ``frame`` (default "yaw"), ``velocities``
-    (False) and ``history`` (1) say which it was trained with (the game's defaults by default). The model is
-    rebuilt from the zip's policy class and weights, so any SB3 algorithm (PPO, A2C, SAC, TD3) loads without
-    naming it.
+    A zip saved by `save_sb3` (every training run's) carries its contract and observation statistics: it is
+    refused for another role or game, and normalises what it is shown. A plain SB3 zip records its spaces only:
+    ``frame`` (default "yaw"), ``velocities`` (False) and ``history`` (1) say which options it was trained
+    with. The model is rebuilt from the zip's policy class and weights, so any SB3 algorithm (PPO, A2C, SAC,
+    TD3) loads without naming it.
     """
 
-    def __init__(self, path, role: str, n_chasers: int, act_dim: int, frame: str = "yaw",
-                 velocities: bool = False, history: int = 1):
+    def __init__(self, path, role: str, n_chasers: int, act_dim: int, frame: str | None = None,
+                 velocities: bool | None = None, history: int | None = None):
         from stable_baselines3.common.save_util import load_from_zip_file
 
+        stored = read_sb3_contract(path)
         data, params, _ = load_from_zip_file(path, device="cpu", print_system_info=False)
         if not data or "policy_class" not in data or "policy" not in (params or {}):
             raise ValueError(f"{path} is not a stable-baselines3 model (no policy class or weights in the zip)")
         obs_dim, model_act_dim = _sb3_widths(data["observation_space"], data["action_space"])
-        try:
-            contract = check_contract(role, n_chasers, model_act_dim, frame, obs_dim, velocities, history)
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
+        given = {"frame": frame, "velocities": velocities, "history": history}
+        self.normalization = None
+        if stored is not None:
+            clash = {k: v for k, v in given.items() if v is not None and v != stored[k]}
+            if clash:
+                raise ValueError(f"{path} was trained with {({k: stored[k] for k in clash})}, not {clash}")
+            contract, self.normalization = dict(stored), stored["normalization"]
+            contract.pop("normalization")
+        else:
+            try:
+                contract = check_contract(role, n_chasers, model_act_dim, frame or "yaw", obs_dim,
+                                          bool(velocities), history or 1)
+            except ValueError as exc:
+                raise ValueError(f"{path}: {exc}") from None
+        if contract["obs_dim"] != obs_dim or contract["act_dim"] != model_act_dim:
+            raise ValueError(f"{path}: its {CONTRACT_ENTRY} does not match the model's spaces")
         _check_request(str(path), contract, role, n_chasers, act_dim)
         super().__init__(Path(path), contract)
         policy_class, kwargs = data["policy_class"], dict(data.get("policy_kwargs", {}))
@@ -281,5 +348,10 @@ class SB3Policy(FilePolicy):
         self.policy.set_training_mode(False)
 
     def act(self, obs_batch) -> np.ndarray:
-        actions, _ = self.policy.predict(self._observations(obs_batch), deterministic=True)
+        obs = self._observations(obs_batch)
+        if self.normalization is not None:
+            n = self.normalization
+            scaled = (obs - np.asarray(n["mean"])) / np.sqrt(np.asarray(n["var"]) + n["epsilon"])
+            obs = np.clip(scaled, -n["clip"], n["clip"]).astype(np.float32)
+        actions, _ = self.policy.predict(obs, deterministic=True)
         return np.clip(actions, -1.0, 1.0).astype(np.float32, copy=False)

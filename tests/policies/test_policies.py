@@ -138,7 +138,7 @@ def test_bad_specs_raise_clearly(tmp_path, trained):
     with pytest.raises(ValueError, match="not a readable ONNX model"):
         policies.load(tmp_path / "junk.onnx", role="runner")
     (tmp_path / "junk.zip").write_bytes(b"not a zip either")
-    with pytest.raises(ValueError, match="junk.zip wasn't a zip-file"):
+    with pytest.raises(ValueError, match="junk.zip is not a zip file"):
         policies.load(tmp_path / "junk.zip", role="runner")
     with pytest.raises(ValueError, match=r"takes no options, got \['deterministic'\]"):
         policies.load("pid", role="chaser", deterministic=True)

@@ -118,3 +118,25 @@ def test_a_recurrent_export_carries_the_lstm_state_like_recurrent_ppo(tmp_path):
             policy.act(obs)
     finally:
         venv.close()
+
+
+def test_a_saved_zip_carries_its_contract_and_statistics(tmp_path, runner_venv):
+    from pb_pursuit.policies.files import save_sb3
+
+    recipe = load_recipe("smoke")
+    venv = team_envs.normalized(runner_venv, recipe)
+    rng = np.random.default_rng(7)
+    width = venv.observation_space.shape[0]
+    venv.obs_rms.mean, venv.obs_rms.var = rng.normal(0, 2, width), rng.uniform(0.1, 9, width)
+    model = scrambled(ppo.build_model(recipe.ppo, venv, seed=0), 8)
+    statistics = team_envs.statistics_of(venv)
+    contract = {"role": "runner", "n_chasers": 2, "frame": "yaw", "velocities": True}
+    zipped = load(save_sb3(model, tmp_path / "model.zip", normalization=statistics, **contract), role="runner")
+    onnx = load(export_sb3(model, tmp_path / "runner.onnx", normalization=statistics, **contract), role="runner")
+    obs = rng.normal(0, 3, (64, width)).astype(np.float32)
+    assert zipped.velocities and np.max(np.abs(zipped.act(obs) - onnx.act(obs))) < 1e-5
+    # 12 wide: a runner with velocities, or a chaser of 3 with velocities; the contract tells them apart
+    with pytest.raises(ValueError, match="role='runner'"):
+        load(tmp_path / "model.zip", role="chaser", n_chasers=3)
+    with pytest.raises(ValueError, match="trained with"):
+        load(tmp_path / "model.zip", role="runner", velocities=False)
