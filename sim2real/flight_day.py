@@ -41,8 +41,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from pb_pursuit.common.checks import check_count, check_positive
-from pb_pursuit.common.yaml_files import excerpt, read_yaml
+from pb_pursuit.common.checks import check_count, check_keys, check_positive
+from pb_pursuit.common.yaml_files import read_yaml
 from pb_pursuit.envs.pilots import Pilot, resolve_policy
 from pb_pursuit.eval.results import summarise
 from pb_pursuit.eval.specs import policy_spec
@@ -103,13 +103,8 @@ class FlightDayConfig:
 
 def load_flight_day(path) -> FlightDayConfig:
     """The flight-day YAML at ``path``, checked: unknown keys and bad values raise ValueError naming them."""
-    data = read_yaml(path, "flight-day")
-    if not isinstance(data, dict):
-        raise ValueError(f"flight-day file {path} must be a mapping, got {excerpt(data)}")
-    fields = {f.name for f in dataclasses.fields(FlightDayConfig)}
-    unknown = sorted(set(data) - fields)
-    if unknown:
-        raise ValueError(f"flight-day file {path}: unknown key(s) {unknown}; accepted: {sorted(fields)}")
+    data = check_keys(f"flight-day file {path}", read_yaml(path, "flight-day"),
+                      [f.name for f in dataclasses.fields(FlightDayConfig)])
     try:
         drones = data.get("drones")
         if not isinstance(drones, dict) or not all(isinstance(v, dict) and "ip" in v for v in drones.values()):

@@ -25,7 +25,7 @@ import numbers
 from importlib import resources
 from pathlib import Path
 
-from pb_pursuit.common.checks import check_choice, check_count, check_switch
+from pb_pursuit.common.checks import check_choice, check_count, check_keys, check_switch
 from pb_pursuit.common.vocabulary import ROLES
 from pb_pursuit.common.yaml_files import excerpt, read_yaml
 
@@ -280,9 +280,7 @@ def _merged(path: Path, seen: tuple) -> dict:
 
 def from_dict(data: dict, source: str = "") -> Recipe:
     """A checked `Recipe` from plain data (a recipe file's mapping, or `Recipe.as_dict`)."""
-    unknown = sorted(set(data) - set(TOP_KEYS))
-    if unknown:
-        raise ValueError(f"unknown key(s) {unknown}; a recipe has {list(TOP_KEYS)}")
+    check_keys("recipe", data, TOP_KEYS)
     if not isinstance(data.get("name"), str) or not data["name"]:
         raise ValueError("name must be a non-empty string")
     if not isinstance(data.get("description", ""), str):
@@ -290,14 +288,7 @@ def from_dict(data: dict, source: str = "") -> Recipe:
     seed = check_count("seed", data.get("seed", 0))
     sections = {}
     for key, cls in SECTIONS.items():
-        values = data.get(key) or {}
-        if not isinstance(values, dict):
-            raise ValueError(f"{key} must be a mapping, got {excerpt(values)}")
-        fields = {f.name for f in dataclasses.fields(cls)}
-        bad = sorted(set(values) - fields)
-        if bad:
-            raise ValueError(f"unknown key(s) {[f'{key}.{b}' for b in bad]}; {key} accepts {sorted(fields)}")
-        values = dict(values)
+        values = dict(check_keys(key, data.get(key) or {}, [f.name for f in dataclasses.fields(cls)], f"{key}."))
         if key == "ppo" and "net_arch" in values:
             values["net_arch"] = tuple(values["net_arch"]) if isinstance(values["net_arch"], list) \
                 else values["net_arch"]
@@ -347,10 +338,8 @@ def _check_game(game: dict) -> None:
     from pb_pursuit.perturb.randomization import Randomization
 
     fields = {f.name for f in dataclasses.fields(GameConfig)}
-    bad = sorted(set(game) - fields - set(GAME_EXTRAS))
-    if bad:
-        raise ValueError(f"unknown key(s) {[f'game.{b}' for b in bad]}; game accepts the GameConfig fields "
-                         f"{sorted(fields)} and {list(GAME_EXTRAS)}")
+    check_keys("game (GameConfig fields and scenario, randomization, latency)", game, fields | set(GAME_EXTRAS),
+               "game.")
     try:
         GameConfig(**{k: v for k, v in game.items() if k in fields})
         resolve_scenario(game.get("scenario", "random"))

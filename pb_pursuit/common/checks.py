@@ -70,3 +70,16 @@ def check_observations(who: str, obs_batch, width: int, dtype: type = float, not
     if not np.isfinite(obs).all():
         raise ValueError(f"{who} was given non-finite observations (NaN or inf)")
     return obs
+
+
+def check_keys(where: str, mapping, accepted, prefix: str = "") -> dict:
+    """``mapping`` itself; ValueError naming ``where`` unless it is a dict whose keys are all ``accepted``
+    (each reported as ``prefix`` + key, e.g. "ppo.batch_sise"): a misspelt key must never sit silently at
+    its default."""
+    if not isinstance(mapping, dict):
+        raise ValueError(f"{where} must be a mapping, got {type(mapping).__name__}")
+    unknown = sorted(str(k) for k in set(mapping) - set(accepted))
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {[prefix + k for k in unknown]}; accepted: "
+                         f"{sorted(str(k) for k in accepted)}")
+    return mapping

@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 
 from pb_pursuit.common.atomic_write import write_text
+from pb_pursuit.common.checks import check_keys
 from pb_pursuit.common.yaml_files import read_yaml
 
 AXES = ("forward", "left", "up", "yaw_rate")
@@ -113,11 +114,7 @@ def read_dead_time(path: str | Path) -> float:
 
 
 def _check_keys(mapping, allowed, required, where):
-    if not isinstance(mapping, dict):
-        raise ValueError(f"{where} must be a mapping, got {mapping!r}")
-    unknown = sorted(set(mapping) - allowed)
-    if unknown:
-        raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+    check_keys(where, mapping, allowed)
     missing = sorted(required - set(mapping))
     if missing:
         raise ValueError(f"{where}: missing key(s) {missing}")
