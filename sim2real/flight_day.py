@@ -16,8 +16,9 @@ is seen again, and one lost for longer than ``lost_abort_s`` ends the episode; a
 ends the flight day. Ending means: every drone is sent hover, then land; the episode's row says why
 (``aborted``), each drone's landing is confirmed or reported, and the logs are complete.
 
-Logs (``log_dir``): one CSV per episode, a row per tick (time, each drone's position, yaw, the sticks sent,
-the loop latency from the mocap frame to the last stick command), flushed every second, so a crash of the
+Logs (``log_dir``): one CSV per episode, a row per tick (time; each drone's position, yaw and the sticks sent,
+and while the policies fly the observation each was shown and the action it returned; the loop latency from
+the mocap frame to the last stick command), flushed every second, so a crash of the
 laptop loses at most the last second; and ``results.jsonl``, one JSON line per flight day, the same summary
 `fly` writes with ``--json``: the eval harness's format (`success_rate` with its Wilson interval, ``counts``,
 ``per_episode`` rows) plus per episode ``landed`` and ``log``.
@@ -280,7 +281,7 @@ class FlightDay:
                 command = np.clip(1.5 * error[k], -self.config.approach_speed, self.config.approach_speed)
                 body = world_to_body(command, yaws[k]) if seen[k] else (0.0, 0.0, 0.0)
                 sticks.append(self.links[role].send_velocity(*body, 0.0))
-            writer.tick(pos, yaws, sticks, arrived)
+            writer.tick(pos, yaws, sticks, arrived, {})
             ticker.wait()
 
     def _play(self, scenario_target, writer) -> dict:
@@ -300,7 +301,10 @@ class FlightDay:
             self._check_alive(seen, lost_since)
             playing = [r for k, r in enumerate(self.config.roles) if k == 0 or referee.active[k]]
             actions = self.runner.actions_at(["runner"], target, pos, vel, yaws)
-            actions.update(self.chasers.actions_at([r for r in playing if r != "runner"], target, pos, vel, yaws))
+            shown = {"runner": self.runner.last_observations[0]}
+            chasers = [r for r in playing if r != "runner"]
+            actions.update(self.chasers.actions_at(chasers, target, pos, vel, yaws))
+            shown.update(zip(chasers, self.chasers.last_observations))
             sticks = []
             for k, role in enumerate(self.config.roles):
                 action = actions.get(role)
@@ -313,7 +317,7 @@ class FlightDay:
                                       f"was sent from it")
                 yaw_rate = float(action[3]) * self.game.omega_max if len(action) > 3 else 0.0
                 sticks.append(self.links[role].send_velocity(*(action[:3] * speeds[k]).tolist(), yaw_rate))
-            writer.tick(pos, yaws, sticks, arrived)
+            writer.tick(pos, yaws, sticks, arrived, {r: (shown[r], actions[r]) for r in actions})
             closest = min([closest] + [float(np.linalg.norm(pos[k] - pos[0])) for k in range(1, 3)
                                        if referee.active[k] and seen[k]])
             outside = [(k, r) for k, r in enumerate(self.config.roles) if seen[k] and
@@ -441,19 +445,24 @@ class _TickLog:
     def __init__(self, handle, roles, latencies: list):
         self.handle, self.latencies = handle, latencies
         self.writer = csv.writer(handle)
+        self.roles = roles
         header = ["t"]
         for role in roles:
-            header += [f"{role}_{c}" for c in ("x", "y", "z", "yaw", "a", "b", "c", "d")]
+            header += [f"{role}_{c}" for c in ("x", "y", "z", "yaw", "a", "b", "c", "d", "obs", "action")]
         self.writer.writerow(header + ["latency_ms"])
         self.start = time.monotonic()
         self.flushed = self.start
 
-    def tick(self, pos, yaws, sticks, arrived) -> None:
+    def tick(self, pos, yaws, sticks, arrived, policy_io: dict) -> None:
+        """One row: each drone's pose and sticks, and (while the policies fly) the observation it was shown and
+        the action it returned, space-separated; the latency is taken first, before any formatting."""
         latency_ms = 1e3 * (time.perf_counter() - arrived)
         self.latencies.append(latency_ms)
         row = [round(time.monotonic() - self.start, 4)]
         for k, values in enumerate(sticks):
+            obs, action = policy_io.get(self.roles[k], ((), ()))
             row += [round(float(v), 4) for v in pos[k]] + [round(float(yaws[k]), 4)] + list(values)
+            row += [" ".join(f"{float(v):.4g}" for v in obs), " ".join(f"{float(v):.4g}" for v in action)]
         self.writer.writerow(row + [round(latency_ms, 3)])
         if time.monotonic() - self.flushed >= 1.0:
             self.close()

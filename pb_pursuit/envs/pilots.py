@@ -64,6 +64,7 @@ class Pilot:
         self._rows = {agent: k for k, agent in enumerate(env.possible_agents)}
         # a recurrent policy (`pb_pursuit.policies.recurrent`) keeps a state per drone, zeroed at reset
         self._state = policy.initial_state(config.n_drones) if getattr(policy, "state_size", 0) else None
+        self.last_observations = np.empty((0, 0))
 
     def seed(self, seed: int, stream: int = 2) -> None:
         """Seed this pilot's generator: key [seed, stream], apart from the env's spawns (key seed) and its
@@ -97,6 +98,7 @@ class Pilot:
         else:
             self._history.push(frame)
             obs = self._history.frames[rows, :, :self._width].reshape(len(rows), -1)
+        self.last_observations = obs  # (len(agents), obs_dim): what the policy was shown, for flight logs
         if self.rng is not None and hasattr(self.policy, "rng"):
             self.policy.rng = self.rng
         if self._state is not None:

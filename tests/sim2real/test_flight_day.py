@@ -52,7 +52,11 @@ def test_fly_twin_runs_a_flight_day_end_to_end(config_file, tmp_path, capsys):
     for row in result["per_episode"]:
         assert row["landed"] and row["outcome"] in result["counts"]
         ticks = read_log(row["log"])
-        assert len(ticks) > 20 and {"runner_x", "chaser_1_d", "latency_ms"} <= set(ticks[0])
+        assert len(ticks) > 20
+        assert {"runner_x", "chaser_1_d", "runner_obs", "chaser_0_action", "latency_ms"} <= set(ticks[0])
+        played = [t for t in ticks if t["runner_obs"]]  # the ticks of the policies (not the approach)
+        assert played and len(played[-1]["runner_obs"].split()) == 9
+        assert len(played[-1]["chaser_1_action"].split()) == 4
         assert max(float(t["runner_z"]) for t in ticks) > 0.7  # it flew
     results = (tmp_path / "logs" / "results.jsonl").read_text().splitlines()
     assert json.loads(results[-1])["per_episode"] == result["per_episode"]
