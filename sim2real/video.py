@@ -46,7 +46,7 @@ class TelloVideo:
         while self._running:
             try:
                 data = self.socket.recv(65536)
-            except (TimeoutError, socket.timeout):
+            except TimeoutError:
                 continue
             except OSError:
                 return
