@@ -196,6 +196,8 @@ def register(sub) -> None:
     parser.add_argument("--training", action="store_true", help="instead: PPO learning vs the raw vectorised env "
                                                                 "with the paper recipe's network, and ONNX latency")
     parser.add_argument("--rollouts", type=int, default=2, help="--training: rollouts measured per rate")
+    parser.add_argument("--tags", action="store_true", help="instead: AprilTag detection time per 960 x 720 frame "
+                                                            "of the Tello-like camera, at 1, 2 and 3 m")
     add_json_option(parser, "the figures")
     parser.set_defaults(func=run)
 
@@ -258,9 +260,51 @@ def _run_training(args) -> int:
     return 0
 
 
+def run_tag_bench(repeats: int = 20) -> dict:
+    """Median time of `pb_pursuit.sim2real.TagLocalizer.locate` on rendered 960 x 720 frames of the box, and the
+    localization error, at 1, 2 and 3 m."""
+    from pb_pursuit.core.camera import Camera
+    from pb_pursuit.core.simulator import Simulator
+    from pb_pursuit.sim2real.tag_localizer import TagLocalizer, look_at, tello_camera_matrix, vertical_fov
+
+    check_count("repeats", repeats, minimum=1)
+    matrix, target = tello_camera_matrix(), np.array([1.5, 0.3, 0.1])
+    localizer = TagLocalizer(matrix, tag_size=0.16)
+    rows = []
+    with Simulator(n_drones=1) as sim:
+        sim.reset([[-1.5, -1.5, 1.0]], target=target)
+        for distance in (1.0, 2.0, 3.0):
+            eye = target + np.array([-distance, 0.2, 0.6])
+            camera = Camera(eye=tuple(eye), target=tuple(target), fov=vertical_fov(matrix, 720), width=960,
+                            height=720)
+            gray = (sim.render(camera) @ [0.299, 0.587, 0.114]).astype(np.uint8)
+            times, centre = [], None
+            for _ in range(repeats):
+                centre = localizer.locate(gray, look_at(eye, target))
+                times.append(localizer.last_detection_s)
+            error = None if centre is None else round(float(np.linalg.norm(centre - target)), 4)
+            rows.append({"distance_m": distance, "detect_ms": round(1e3 * float(np.median(times)), 2),
+                         "error_m": error})
+    return {"frame": [960, 720], "per_distance": rows}
+
+
+def _run_tags(args) -> int:
+    try:
+        check_outputs(args)
+        result = run_tag_bench()
+    except (FileNotFoundError, ValueError) as exc:
+        return fail(exc)
+    console.print(results_table("AprilTag localizer, 960 x 720 Tello-like frames (median of 20)",
+                                result["per_distance"]))
+    write_result(args, result)
+    return 0
+
+
 def run(args) -> int:
     if args.training:
         return _run_training(args)
+    if args.tags:
+        return _run_tags(args)
     with progress("floor vs simulator, then whole episodes", args.repeats + 1) as advance:
         try:
             check_outputs(args)

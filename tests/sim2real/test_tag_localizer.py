@@ -65,3 +65,15 @@ def test_bad_inputs_are_refused(frames):
         localizer.locate(frames[0][0], np.eye(3))
     with pytest.raises(ValueError, match="tag_size"):
         TagLocalizer(K, tag_size=0)
+
+
+def test_bench_tags_reports_detection_time_and_error(tmp_path):
+    import json
+
+    from pb_pursuit.cli import main
+
+    out = tmp_path / "tags.json"
+    assert main(["bench", "--tags", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["per_distance"]
+    assert [r["distance_m"] for r in rows] == [1.0, 2.0, 3.0]
+    assert all(r["detect_ms"] > 0 and r["error_m"] is not None and r["error_m"] < 0.1 for r in rows)
