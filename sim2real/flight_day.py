@@ -13,7 +13,8 @@ crashes, a chaser that does hovers out of the game. At the end every drone hover
 Safety, whatever goes wrong: a body the mocap has lost (older than its ``stale_s``) hovers its drone until it
 is seen again, and one lost for longer than ``lost_abort_s`` ends the episode; a drone whose state stops coming for
 ``silent_s`` ends it; a policy that returns NaN or inf ends it (nothing is sent from it); Ctrl-C or SIGTERM
-ends the flight day. Ending means: every drone is sent hover, then land; the episode's row says why
+ends the flight day; `emergency` (the command line's emergency key) stops every motor at once and ends the
+day. Ending means: every drone is sent hover, then land; the episode's row says why
 (``aborted``), each drone's landing is confirmed or reported, and the logs are complete.
 
 Logs (``log_dir``): one CSV per episode, a row per tick (time; each drone's position, yaw and the sticks sent,
@@ -150,6 +151,7 @@ class FlightDay:
         self.specs = (runner, chasers)
         self.twin = None  # the TelloTwin flown, when `open_flight_day` was asked for one
         self.latencies_ms: list[float] = []  # every tick's loop latency this flight day
+        self.emergency_reason: str | None = None  # set by `emergency`: the flight day stops
         self.homes = config.homes
         self.log_dir = Path(config.log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -163,6 +165,8 @@ class FlightDay:
         previous = signal.signal(signal.SIGTERM, _interrupt) if _main_thread() else None
         try:
             for e in range(episodes):
+                if self.emergency_reason is not None:
+                    break
                 self.episode(seed + e, self.log_dir / f"{stamp}-episode{e:03d}.csv", rows)
         except KeyboardInterrupt:
             log.warning("flight day interrupted: every drone sent to land, %d episode(s) logged", len(rows))
@@ -339,8 +343,21 @@ class FlightDay:
         return {"outcome": outcome, "steps": steps, "reason": reason,
                 "min_chaser_distance": None if math.isinf(closest) else round(closest, 6)}
 
+    def emergency(self, reason: str = "emergency stop") -> None:
+        """Stop every drone's motors at once (they fall) and end the flight day: from any thread, e.g. the
+        command line's emergency key."""
+        self.emergency_reason = reason
+        for role, link in self.links.items():
+            try:
+                link.emergency()
+            except OSError as exc:
+                log.error("emergency to %s failed: %s", role, exc)
+        log.critical("EMERGENCY (%s): motors stopped on every drone", reason)
+
     def _check_alive(self, seen, lost_since) -> None:
         """FlightAbort when a body has been lost for ``lost_abort_s`` or a drone's state stopped coming."""
+        if self.emergency_reason is not None:
+            raise FlightAbort(self.emergency_reason)
         now = time.monotonic()
         for k, role in enumerate(self.config.roles):
             if seen[k]:

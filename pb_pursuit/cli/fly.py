@@ -2,6 +2,9 @@
 ``--twin`` against the simulator over the same sockets; the eval harness's table and JSON at the end."""
 from __future__ import annotations
 
+import sys
+import threading
+
 from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, write_result
 from pb_pursuit.cli.tables import results_table
 
@@ -20,6 +23,14 @@ def register(sub) -> None:
     parser.set_defaults(func=run)
 
 
+def _emergency_key(day) -> None:
+    """Read the terminal: a line starting with "e" stops every motor."""
+    for line in sys.stdin:
+        if line.strip().lower().startswith("e"):
+            day.emergency("emergency key")
+            return
+
+
 def run(args) -> int:
     from pb_pursuit.sim2real.flight_day import load_flight_day, open_flight_day
 
@@ -28,6 +39,10 @@ def run(args) -> int:
         config = load_flight_day(args.config)
         with open_flight_day(config, args.runner, args.chasers, twin=args.twin) as day:
             console.print(f"flying {args.episodes} episode(s), logs in {config.log_dir}")
+            if sys.stdin is not None and sys.stdin.isatty():
+                console.print("[bold red]emergency: type e and Enter to stop every motor[/bold red]; "
+                              "Ctrl-C lands everyone")
+                threading.Thread(target=_emergency_key, args=(day,), daemon=True).start()
             result = day.run(args.episodes, seed=args.seed)
     except KeyboardInterrupt:
         console.print("[yellow]interrupted: every drone was sent hover and land; see the log[/yellow]")

@@ -169,3 +169,18 @@ def test_a_bad_flight_day_file_is_refused(tmp_path, capsys):
     bad.write_text(CONFIG.read_text().replace("rate_hz: 50", "rate_hz: 50\nrate: 10"))
     assert main(["fly", "--config", str(bad), "--twin"]) == 2
     assert "unknown key(s) ['rate']" in " ".join(capsys.readouterr().err.split())
+
+
+def test_the_emergency_stop_ends_the_day_with_every_motor_off(config_file, caplog):
+    def plant(day):
+        when_playing(day, lambda d: (time.sleep(0.2), d.emergency("emergency key")))
+
+    config = load_flight_day(config_file)
+    with open_flight_day(config, "straight", "random", twin=True) as day:
+        plant(day)
+        result = day.run(3, seed=0)
+        time.sleep(0.1)
+        assert day.twin.modes() == ["landed"] * 3  # motors off: on the floor
+        assert all(d.commands["emergency"] >= 1 for d in day.twin.drones)
+    assert len(result["per_episode"]) == 1 and result["per_episode"][0]["reason"] == "emergency key"
+    assert "EMERGENCY" in caplog.text
