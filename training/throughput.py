@@ -68,7 +68,11 @@ def smaller_rollouts(recipe: Recipe, n_steps: int) -> Recipe:
 
 def onnx_latency_ms(policy, calls: int = 2000) -> float:
     """Median milliseconds of one ``policy.act`` on one observation (after a warm-up)."""
-    obs = np.zeros((1, policy.obs_dim), np.float32)
+    from pb_pursuit.common.vocabulary import observation_width
+
+    width = getattr(policy, "obs_dim", None) or observation_width(
+        policy.role, policy.n_chasers, bool(getattr(policy, "velocities", False)), int(getattr(policy, "history", 1)))
+    obs = np.zeros((1, width), np.float32)
     for _ in range(50):
         policy.act(obs)
     times = np.empty(calls)

@@ -222,7 +222,8 @@ def run_training_bench(rollouts: int = 2, n_steps: int = 512) -> dict:
     result = throughput.training_throughput(recipe, "runner", rollouts)
     venv = DummyVecEnv([lambda: gymnasium.make("pb_pursuit/Runner-v0", velocities=True)])
     try:
-        model = ppo.build_model(recipe.ppo, venv, seed=0)
+        one_env = dataclasses.replace(recipe.ppo, batch_size=recipe.ppo.n_steps)  # the network only, to export
+        model = ppo.build_model(one_env, venv, seed=0)
         with tempfile.TemporaryDirectory() as folder:
             path = export_sb3(model, Path(folder) / "runner.onnx", role="runner", n_chasers=2, frame="yaw",
                               velocities=True)
