@@ -162,7 +162,9 @@ class FlightDay:
         check_count("episodes", episodes, minimum=1)
         rows = []
         stamp = time.strftime("%Y%m%d-%H%M%S")
-        previous = signal.signal(signal.SIGTERM, _interrupt) if _main_thread() else None
+        # Ctrl-C and SIGTERM must land the drones, even where SIGINT was inherited ignored (a background job)
+        previous = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)} \
+            if _main_thread() else {}
         try:
             for e in range(episodes):
                 if self.emergency_reason is not None:
@@ -172,8 +174,8 @@ class FlightDay:
             log.warning("flight day interrupted: every drone sent to land, %d episode(s) logged", len(rows))
             raise
         finally:
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
             if rows:
                 self._append_results(rows, seed)
         return self.summary(rows, seed)
