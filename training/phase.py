@@ -84,6 +84,7 @@ class _PhaseCallback(BaseCallback):
 def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_progress=None) -> dict:
     """Train ``phase`` (continuing its checkpoint if one exists) and return its manifest record."""
     folder, checkpoint = run.phase_dir(phase.name), run.checkpoint_dir(phase.name)
+    contract = contract_of(recipe, phase.team, phase.n_chasers)
     progress = _read_progress(checkpoint)
     venv = _team_venv(recipe, phase, seed + 1000 * int(phase.name[1:]))
     try:
@@ -93,7 +94,7 @@ def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_p
         started = time.monotonic()
 
         def save():
-            _save_learner(checkpoint, model, venv, _contract(recipe, phase))
+            _save_learner(checkpoint, model, venv, contract)
             write_json(checkpoint / PROGRESS, {"steps": int(model.num_timesteps), "episodes": episodes,
                                                "wall_s": wall_before + time.monotonic() - started})
 
@@ -103,10 +104,8 @@ def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_p
             model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name=phase.name,
                         progress_bar=False)
         wall = wall_before + time.monotonic() - started
-        _save_learner(folder, model, venv, _contract(recipe, phase))
-        statistics = team_envs.statistics_of(venv)
-        contract = _contract(recipe, phase)
-        ppo.export_policy(model, folder / f"{phase.team}.onnx", statistics, **contract)
+        _save_learner(folder, model, venv, contract)
+        ppo.export_policy(model, folder / f"{phase.team}.onnx", team_envs.statistics_of(venv), **contract)
         save_episodes(folder / EPISODES, **episodes)
     finally:
         venv.close()
@@ -134,22 +133,27 @@ def _learner(run, recipe, phase: Phase, venv, checkpoint: Path | None, seed: int
         venv = team_envs.normalized(venv, recipe, load_statistics(checkpoint / STATISTICS))
         model = _load(recipe, checkpoint / MODEL, venv)
         return model, venv
-    statistics, state, index = None, None, None
     if phase.warm_from is not None:
-        source = run.root / phase.warm_from
-        statistics = load_statistics(source / STATISTICS)
-        previous = _load(recipe, source / MODEL, None)
-        state = previous.policy.state_dict()
-        old_width = previous.observation_space.shape[0]
-        new_width = venv.observation_space.shape[0]
-        if old_width != new_width:
-            index = ppo.input_index(old_width, new_width, int(recipe.game_settings.get("history", 1)), keep=3)
-            if statistics is not None:
-                statistics = ppo.widen_statistics(statistics, index, new_width)
+        return warm_learner(recipe, run.root / phase.warm_from, venv, seed, str(run.root / "tensorboard"))
+    venv = team_envs.normalized(venv, recipe)
+    return ppo.build_model(recipe.ppo, venv, seed, tensorboard_log=str(run.root / "tensorboard")), venv
+
+
+def warm_learner(recipe: Recipe, source: Path, venv, seed: int, tensorboard_log: str | None = None):
+    """A new learner for ``venv`` holding the policy and observation statistics saved in the phase folder
+    ``source``, its input layer widened (new inputs at zero weight) when ``venv``'s observations are wider;
+    returns (model, normalised venv)."""
+    statistics = load_statistics(source / STATISTICS)
+    previous = _load(recipe, source / MODEL, None)
+    old_width, new_width = previous.observation_space.shape[0], venv.observation_space.shape[0]
+    index = None
+    if old_width != new_width:
+        index = ppo.input_index(old_width, new_width, int(recipe.game_settings.get("history", 1)), keep=3)
+        if statistics is not None:
+            statistics = ppo.widen_statistics(statistics, index, new_width)
     venv = team_envs.normalized(venv, recipe, statistics)
-    model = ppo.build_model(recipe.ppo, venv, seed, tensorboard_log=str(run.root / "tensorboard"))
-    if state is not None:
-        ppo.warm_start(model, state, index)
+    model = ppo.build_model(recipe.ppo, venv, seed, tensorboard_log=tensorboard_log)
+    ppo.warm_start(model, previous.policy.state_dict(), index)
     return model, venv
 
 
@@ -178,7 +182,8 @@ def _read_progress(checkpoint: Path) -> dict | None:
     return json.loads(path.read_text(encoding="utf-8"))
 
 
-def _contract(recipe: Recipe, phase: Phase) -> dict:
+def contract_of(recipe: Recipe, team: str, n_chasers: int) -> dict:
+    """The policy contract of ``team``'s policies in ``recipe``'s game (what the exports and zips record)."""
     settings = recipe.game_settings
-    return {"role": phase.team, "n_chasers": phase.n_chasers, "frame": settings.get("frame", "yaw"),
+    return {"role": team, "n_chasers": n_chasers, "frame": settings.get("frame", "yaw"),
             "velocities": bool(settings.get("velocities", False)), "history": int(settings.get("history", 1))}

@@ -29,9 +29,9 @@ from pb_pursuit.common.atomic_write import atomic_path
 from pb_pursuit.eval.evaluate import evaluate
 from pb_pursuit.policies.files import save_sb3
 from pb_pursuit.training import ppo, team_envs
-from pb_pursuit.training.phase import MODEL, STATISTICS, Phase, _load, train_phase
+from pb_pursuit.training.phase import MODEL, STATISTICS, Phase, contract_of, train_phase, warm_learner
 from pb_pursuit.training.recipe import Recipe, load_recipe
-from pb_pursuit.training.run_dir import RunDirectory, load_statistics, save_statistics
+from pb_pursuit.training.run_dir import RunDirectory, save_statistics
 from pb_pursuit.training.stopping import converged
 
 log = logging.getLogger(__name__)
@@ -170,21 +170,12 @@ def _widen_cold_start(run: RunDirectory, recipe: Recipe, n_chasers: int) -> None
     widened, the chaser inputs at zero weight, so that it flies exactly as S0 did until it learns to see them."""
     if run.finished("S0+") is not None or n_chasers == 0:
         return
-    source, folder = run.phase_dir("S0"), run.phase_dir("S0+")
+    folder = run.phase_dir("S0+")
     venv = team_envs.runner_venv(recipe, "random", n_chasers, recipe.seed)
     try:
-        statistics = load_statistics(source / STATISTICS)
-        previous = _load(recipe, source / MODEL, None)
-        old_width, new_width = previous.observation_space.shape[0], venv.observation_space.shape[0]
-        index = ppo.input_index(old_width, new_width, int(recipe.game_settings.get("history", 1)), keep=3)
-        if statistics is not None:
-            statistics = ppo.widen_statistics(statistics, index, new_width)
-        normalized = team_envs.normalized(venv, recipe, statistics)
-        model = ppo.build_model(recipe.ppo, normalized, recipe.seed)
-        ppo.warm_start(model, previous.policy.state_dict(), index)
-        settings = recipe.game_settings
-        contract = {"role": "runner", "n_chasers": n_chasers, "frame": settings.get("frame", "yaw"),
-                    "velocities": bool(settings.get("velocities", False)), "history": int(settings.get("history", 1))}
+        model, normalized = warm_learner(recipe, run.phase_dir("S0"), venv, recipe.seed)
+        statistics = team_envs.statistics_of(normalized)
+        contract = contract_of(recipe, "runner", n_chasers)
         save_sb3(model, folder / MODEL, normalization=statistics, **contract)
         save_statistics(folder / STATISTICS, statistics)
         ppo.export_policy(model, folder / "runner.onnx", statistics, **contract)

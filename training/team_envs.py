@@ -10,6 +10,7 @@ the shared chaser policy against a frozen runner, with shaping, episode records 
 """
 from __future__ import annotations
 
+import multiprocessing
 import os
 
 import numpy as np
@@ -88,7 +89,7 @@ def runner_venv(recipe: Recipe, opponent: str | None, n_chasers: int, seed: int)
     n = recipe.ppo.n_envs
     factories = [_RunnerFactory(opponent, n_chasers, game, recipe.shaping, recipe.ppo.gamma, seed + i)
                  for i in range(n)]
-    methods = __import__("multiprocessing").get_all_start_methods()
+    methods = multiprocessing.get_all_start_methods()
     venv = SubprocVecEnv(factories, start_method="forkserver" if "forkserver" in methods else "spawn")
     venv.seed(seed)
     return VecMonitor(venv, info_keywords=OUTCOME_KEYS)
