@@ -31,7 +31,7 @@ from pb_pursuit.policies.files import save_sb3
 from pb_pursuit.training import ppo, team_envs
 from pb_pursuit.training.phase import MODEL, STATISTICS, Phase, contract_of, train_phase, warm_learner
 from pb_pursuit.training.recipe import Recipe, load_recipe
-from pb_pursuit.training.run_dir import RunDirectory, save_statistics
+from pb_pursuit.training.run_dir import RunDirectory, commit, save_statistics
 from pb_pursuit.training.stopping import converged
 
 log = logging.getLogger(__name__)
@@ -124,6 +124,7 @@ def _run_phase(run, recipe, phase: Phase, progress, workers, evaluate_in) -> dic
             progress(phase.name, done[0], phase.budget)
 
     record = train_phase(run, recipe, phase, recipe.seed, on_progress=advance)
+    record["commit"] = commit()  # a run resumed on newer code says which code trained each phase
     if evaluate_in is None:
         record.update(sr_runner=None, sr_chaser=None)
     else:

@@ -35,6 +35,7 @@ def test_the_smoke_run_trains_s0_then_the_chasers(smoke_run):
         assert 0.0 <= record["sr_runner"] <= 1.0 and record["sr_runner"] + record["sr_chaser"] == pytest.approx(1)
         assert record["eval"]["episodes"] == recipe.schedule.eval_episodes
     assert manifest["finished"] and manifest["stop"] == "k_max"
+    assert s1["commit"] and s1["commit"] != "unknown"  # which code trained the phase
     assert manifest["environment"]["velocities"] is True and manifest["environment"]["dynamics"] == "tello"
     episodes = load_episodes(smoke_run.phase_dir("S1") / "episodes.npz")
     assert len(episodes["returns"]) == s1["episodes"] > 0
