@@ -23,6 +23,7 @@ from pathlib import Path
 
 from pb_pursuit.common.assets import SHIPPED_POLICIES, shipped_policy_path
 from pb_pursuit.common.vocabulary import ROLES
+from pb_pursuit.common.yaml_files import excerpt
 from pb_pursuit.policies import files as policy_files
 from pb_pursuit.policies.baselines import (
     BUILT_IN,
@@ -96,9 +97,9 @@ def _load_file(path: Path, role: str, n_chasers: int, act_dim: int, seed, option
 
         try:
             model = onnx.load(path)
-        except DecodeError as exc:
-            raise ValueError(f"{path} is not a readable ONNX model: {exc}") from exc
-        kind = "released" if is_ml_agents(model) else "onnx"
+        except (DecodeError, RuntimeError) as exc:
+            raise ValueError(f"{path} is not a readable ONNX model: {excerpt(str(exc))}") from None
+        kind = "released" if _damaged(path, is_ml_agents, model) else "onnx"
     unknown = sorted(set(options) - set(FILE_OPTIONS[kind]))
     if unknown:
         raise ValueError(f"option(s) {unknown} do not apply to {path.name} ({kind} policy); accepted: "
@@ -107,6 +108,19 @@ def _load_file(path: Path, role: str, n_chasers: int, act_dim: int, seed, option
         return policy_files.SB3Policy(path, role, n_chasers, act_dim, **options)
     if kind == "released":
         return ReleasedPolicy(path, role, n_chasers, act_dim, seed=seed, model=model, **options)
-    if recurrent_size(model):
+    if _damaged(path, recurrent_size, model):
         return RecurrentOnnxPolicy(path, model, role, n_chasers, act_dim, **options)
     return policy_files.OnnxPolicy(path, model, role, n_chasers, act_dim, **options)
+
+
+def _damaged(path: Path, inspect, *args):
+    """``inspect(*args)`` of a model read from ``path``; whatever a damaged file makes it raise becomes one
+    ValueError naming the file (a protobuf field that is not text, a graph that is not a graph, ...)."""
+    try:
+        return inspect(*args)
+    except ValueError as exc:
+        if str(path) in str(exc):
+            raise
+        raise ValueError(f"{path}: {exc}") from None
+    except (TypeError, AttributeError, KeyError, IndexError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path} is not a valid policy file ({type(exc).__name__}: {excerpt(str(exc))})") from None

@@ -39,6 +39,7 @@ from pb_pursuit.common.checks import (
     is_count,
 )
 from pb_pursuit.common.vocabulary import ACT_DIMS, FRAMES, ROLES, observation_width
+from pb_pursuit.common.yaml_files import excerpt
 
 METADATA_PREFIX = "pb_pursuit."
 METADATA_KEYS = tuple(METADATA_PREFIX + k for k in ("role", "n_chasers", "act_dim", "frame", "velocities",
@@ -79,6 +80,8 @@ def export_metadata(model, role: str, n_chasers: int, act_dim: int, frame: str, 
 def read_metadata(model) -> dict | None:
     """The contract stored by `export_metadata`, or None when the model carries no pb_pursuit key.
     ValueError if some keys are missing or malformed."""
+    if not all(isinstance(p.key, str) and isinstance(p.value, str) for p in model.metadata_props):
+        raise ValueError("ONNX metadata holds entries that are not text")
     props = {p.key: p.value for p in model.metadata_props if p.key.startswith(METADATA_PREFIX)}
     if not props:
         return None
@@ -257,29 +260,44 @@ class FilePolicy:
                 f"act_dim={self.act_dim}, frame={self.frame!r})")
 
 
-def onnx_session(model_bytes: bytes, intra_op_threads: int = 1):
+def onnx_session(model_bytes: bytes, intra_op_threads: int = 1, what: str = "the ONNX model"):
     """An onnxruntime CPU session; one intra-op thread by default, since a policy is called every step on
-    tiny batches where thread hand-offs cost more than they save."""
+    tiny batches where thread hand-offs cost more than they save. ValueError naming ``what`` when onnxruntime
+    cannot build it (a damaged or invalid graph: its errors are not Python's)."""
     import onnxruntime as ort
 
     check_count("intra_op_threads", intra_op_threads, minimum=1)
     options = ort.SessionOptions()
     options.intra_op_num_threads = int(intra_op_threads)
     options.inter_op_num_threads = 1
-    return ort.InferenceSession(model_bytes, options, providers=["CPUExecutionProvider"])
+    try:
+        return ort.InferenceSession(model_bytes, options, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime's own exception classes (Fail, InvalidArgument, InvalidGraph, ...)
+        raise ValueError(f"{what} cannot be run by onnxruntime: {excerpt(str(exc))}") from None
+
+
+def probe_run(session, feeds: dict, what: str) -> list:
+    """``session.run`` on probe inputs; ValueError naming ``what`` when the graph fails on them."""
+    try:
+        return session.run(None, feeds)
+    except Exception as exc:  # as in onnx_session
+        raise ValueError(f"{what} fails on a probe input: {excerpt(str(exc))}") from None
 
 
 class OnnxPolicy(FilePolicy):
     """An ONNX export of this project (contract in its metadata, see the module docstring), run by onnxruntime."""
 
     def __init__(self, path, model, role: str, n_chasers: int, act_dim: int, intra_op_threads: int = 1):
-        contract = read_metadata(model)
+        try:
+            contract = read_metadata(model)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
         if contract is None:
             raise ValueError(f"{path} carries no pb_pursuit metadata (keys {list(METADATA_KEYS)}): write them "
                              f"with pb_pursuit.policies.files.export_metadata before saving")
         _check_request(str(path), contract, role, n_chasers, act_dim)
         super().__init__(Path(path), contract)
-        self.session = onnx_session(model.SerializeToString(), intra_op_threads)
+        self.session = onnx_session(model.SerializeToString(), intra_op_threads, str(path))
         inputs = [i.name for i in self.session.get_inputs()]
         if len(inputs) != 1:
             raise ValueError(f"{path} must have one input (the observations), has {inputs}")
@@ -293,7 +311,8 @@ class OnnxPolicy(FilePolicy):
             raise ValueError(f"{self.path} input {self._input!r} has shape {declared}, but its metadata says "
                              f"obs_dim={self.obs_dim}")
         probe = np.zeros((1, self.obs_dim), np.float32)
-        width = np.shape(np.asarray(self.session.run([self._output], {self._input: probe})[0]))
+        outputs = probe_run(self.session, {self._input: probe}, str(self.path))
+        width = np.shape(np.asarray(outputs[0]))
         if width != (1, self.act_dim):
             raise ValueError(f"{self.path} output {self._output!r} has shape {width} for one observation, but its "
                              f"metadata says act_dim={self.act_dim}")

@@ -96,13 +96,16 @@ class RecurrentOnnxPolicy(FilePolicy):
     """A recurrent ONNX export of this project: `step` carries the LSTM state; `initial_state` starts one."""
 
     def __init__(self, path, model, role: str, n_chasers: int, act_dim: int, intra_op_threads: int = 1):
-        contract = read_metadata(model)
+        try:
+            contract = read_metadata(model)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
         if contract is None:
             raise ValueError(f"{path} carries no pb_pursuit metadata")
         _check_request(str(path), contract, role, n_chasers, act_dim)
         super().__init__(Path(path), contract)
         self.state_size = recurrent_size(model)
-        self.session = onnx_session(model.SerializeToString(), intra_op_threads)
+        self.session = onnx_session(model.SerializeToString(), intra_op_threads, str(path))
         names = tuple(i.name for i in self.session.get_inputs())
         outputs = tuple(o.name for o in self.session.get_outputs())
         if names != INPUTS or outputs != OUTPUTS:

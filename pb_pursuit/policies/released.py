@@ -163,7 +163,7 @@ class ReleasedPolicy:
         self.path, self.role, self.n_chasers, self.act_dim = Path(path), role, n_chasers, act_dim
         self.axes, self.deterministic = axes_name(rot), deterministic
         self.rng = np.random.default_rng(seed)
-        self.session = onnx_session(noise_fed_graph(model), intra_op_threads)
+        self.session = onnx_session(noise_fed_graph(model), intra_op_threads, str(path))
         # observation of the game @ _obs_map = released observation, less the chaser's separation norm
         if role == "runner":
             self._obs_map = np.kron(np.eye(3), -rot.T)

@@ -38,7 +38,7 @@ FIELDS = ("n_chasers", "vmax", "omega_max", "action_dim", "max_steps", "d_eps", 
           "too_close", "crash_cost", "judge", "pyb_hz", "ctrl_hz", "dynamics", "physics", "capture_distance")
 
 
-@settings(max_examples=120, deadline=None)
+@settings(max_examples=120, deadline=None, derandomize=True)
 @given(field=st.sampled_from(FIELDS), value=BAD_VALUES)
 def test_any_value_of_any_setting_is_taken_or_refused_cleanly(field, value):
     before = clients()

@@ -42,7 +42,8 @@ def test_non_utf8_bytes_and_a_huge_field_are_named(tmp_path):
         assert "huge.csv" in str(exc) and len(str(exc)) < 300  # named, and the message stays short
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=150, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_mutated_logs_raise_only_a_value_error_naming_the_file(tmp_path, data):
     raw = bytearray(good_log(tmp_path).read_bytes())
