@@ -1,0 +1,51 @@
+"""Command-line arguments however wrong: every subcommand answers a bad value with exit status 2 and a message,
+before any work and without a traceback (hypothesis picks the option and the value, derandomized)."""
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from pb_pursuit.cli import main
+
+BAD_COUNTS = ["0", "-3", "abc", "nan", "1.5", "", "1e999", "--"]
+# (the valid base command, the option whose every value in BAD_COUNTS is refused)
+CASES = [
+    (["eval", "--runner", "apf", "--chasers", "pid", "--max-steps", "5"], "--episodes"),
+    (["eval", "--runner", "apf", "--chasers", "pid", "--episodes", "1", "--max-steps", "5"], "--workers"),
+    (["eval", "--runner", "apf", "--chasers", "pid", "--episodes", "1"], "--max-steps"),
+    (["bench", "--repeats", "1", "--episodes", "1"], "--steps"),
+    (["bench", "--steps", "10", "--episodes", "1"], "--repeats"),
+    (["train", "--config", "smoke"], "--workers"),
+    (["released", "--episodes", "1"], "--episodes"),
+    (["view", "--max-steps", "5", "--video", "v.mp4"], "--every"),
+    (["view", "--video", "v.mp4"], "--max-steps"),
+    (["fly", "--twin", "--config", "sim2real/configs/flightday.yaml"], "--episodes"),
+]
+
+
+@settings(max_examples=60, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(case=st.sampled_from(CASES), value=st.sampled_from(BAD_COUNTS))
+def test_a_bad_count_is_refused_with_status_2(tmp_path, monkeypatch, capsys, case, value):
+    monkeypatch.chdir(tmp_path)
+    base, option = case
+    argv = [a if a != "sim2real/configs/flightday.yaml" else str(CONFIG) for a in base] + [f"{option}={value}"]
+    try:
+        code = main(argv)
+    except SystemExit as exit_:  # argparse's own refusal (a value that is not a number at all)
+        code = exit_.code
+    captured = capsys.readouterr()
+    assert code == 2, (argv, captured.out[-300:], captured.err[-300:])
+    assert captured.err.strip() and "Traceback" not in captured.err
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+CONFIG = __import__("pathlib").Path(__file__).resolve().parents[2] / "sim2real" / "configs" / "flightday.yaml"
+
+
+@pytest.mark.parametrize("argv", [["eval", "--runner", "nope", "--chasers", "pid"], ["train", "--config", "papr"],
+                                  ["train", "--resume", "nowhere"], ["calibrate", "missing.csv"],
+                                  ["fly", "--config", "missing.yaml"], ["bench", "--drones", "1"]])
+def test_bad_names_and_paths_are_refused_with_status_2(tmp_path, monkeypatch, capsys, argv):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert capsys.readouterr().err.strip()
