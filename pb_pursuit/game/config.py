@@ -13,6 +13,7 @@ YAW_SPAWNS = ("random", "zero")  # drones start with a uniform random heading, o
 TOO_CLOSE = ("per_step", "per_approach")  # the too-close penalty on every step within d_eps, or once per approach
 CRASH_COSTS = ("remaining", "paper")  # a crash also costs what staying in could still have cost, or only -C2
 JUDGES = ("contact", "distance")  # outcomes from contacts only, or also from the flights' distances
+MAX_CHASERS = 100  # a bound on what a careless value may allocate (the paper flies 1 to 4)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,14 +48,14 @@ class GameConfig:
     arena: ArenaConfig = ArenaConfig()
 
     def __post_init__(self):
-        check_count("n_chasers", self.n_chasers)
+        check_count("n_chasers", self.n_chasers, maximum=MAX_CHASERS)
         for name in ("vmax", "omega_max", "w1", "c1", "c2", "d_eps", "spawn_separation", "spawn_clearance",
                      "capture_distance", "arrival_distance"):
             check_positive(name, getattr(self, name))
         if self.runner_vmax is not None:
             check_positive("runner_vmax (or None: same as vmax)", self.runner_vmax)
         check_choice("action_dim (3: no yaw rate, or 4)", self.action_dim, ACT_DIMS)
-        check_count("max_steps", self.max_steps, minimum=1)
+        check_count("max_steps", self.max_steps, minimum=1, maximum=10**7)
         check_choice("frame", self.frame, FRAMES)
         check_choice("yaw_spawn", self.yaw_spawn, YAW_SPAWNS)
         check_choice("too_close", self.too_close, TOO_CLOSE)
@@ -66,7 +67,7 @@ class GameConfig:
                              f"observation does not show. Use frame='yaw' (the default), or frame='world' with "
                              f"yaw_spawn='zero' and action_dim=3 (the drones then never turn)")
         check_switch("velocities", self.velocities)
-        check_count("history", self.history, minimum=1)
+        check_count("history", self.history, minimum=1, maximum=1000)
         check_count("pyb_hz [Hz]", self.pyb_hz, minimum=1)
         check_count("ctrl_hz [Hz]", self.ctrl_hz, minimum=1)
         check_choice("dynamics", self.dynamics, DYNAMICS)
