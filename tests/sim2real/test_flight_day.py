@@ -62,15 +62,20 @@ def test_fly_twin_runs_a_flight_day_end_to_end(config_file, tmp_path, capsys):
     assert json.loads(results[-1])["per_episode"] == result["per_episode"]
 
 
-def fly(config_file, runner="apf", chasers="pid", before=None, **twin_options):
-    """One episode on the twin; ``before(day)`` may plant a fault first. Returns (row, day's twin modes)."""
+def fly(config_file, runner="apf", chasers="pid", before=None, settle_s=0.0, **twin_options):
+    """One episode on the twin; ``before(day)`` may plant a fault first. Returns (row, the twin's modes, read
+    once the drones are all landing or ``settle_s`` has passed)."""
     config = load_flight_day(config_file)
     with open_flight_day(config, runner, chasers, twin=True, **twin_options) as day:
         if before is not None:
             before(day)
         result = day.run(1, seed=0)
-        time.sleep(0.1)
-        modes = day.twin.modes()
+        deadline = time.monotonic() + settle_s
+        while True:  # a drone left to itself takes its time to land
+            time.sleep(0.1)
+            modes = day.twin.modes()
+            if time.monotonic() > deadline or all(mode in ("landing", "landed") for mode in modes):
+                break
     return result["per_episode"][0], modes
 
 
@@ -124,10 +129,15 @@ def test_a_rigid_body_lost(config_file, caplog, seconds, aborted):
 
 
 def test_a_drone_that_stops_answering_mid_flight(config_file, caplog):
-    def plant(day):
-        when_playing(day, lambda d: (time.sleep(0.2), d.twin.silence(1)))
+    # a shorter silence limit than the floor's, so that the fault is seen long before any capture could end the
+    # episode first, however slowly a loaded machine runs the loop
+    config_file.write_text(config_file.read_text().replace("silent_s: 1.5", "silent_s: 0.5"))
 
-    row, modes = fly(config_file, runner="straight", chasers="random", before=plant, auto_land_s=4.0)
+    def plant(day):
+        when_playing(day, lambda d: d.twin.silence(1))
+
+    row, modes = fly(config_file, runner="straight", chasers="random", before=plant, settle_s=6.0,
+                     auto_land_s=4.0)
     assert row["outcome"] == "aborted" and "chaser_0 stopped answering" in row["reason"]
     assert not row["landed"] and "chaser_0 did not confirm its landing" in caplog.text
     assert modes[0] == modes[2] == "landed"
