@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import threading
 import time
 from pathlib import Path
 
@@ -29,6 +30,19 @@ from pb_pursuit.training.stopping import plateaued
 
 log = logging.getLogger(__name__)
 MODEL, STATISTICS, PROGRESS, EPISODES = "model.zip", "normalization.npz", "progress.json", "episodes.npz"
+_learning = threading.Event()  # a phase's learner is collecting and updating
+_stop = threading.Event()  # a stop signal asked that phase to stop
+
+
+def request_stop() -> bool:
+    """Ask the phase that is learning to stop at its next step, save a checkpoint and raise KeyboardInterrupt.
+    Returns False when no phase is learning or a stop was already asked: the caller should interrupt at once.
+    A KeyboardInterrupt raised inside SB3's rollout instead could leave a SubprocVecEnv's pipes mid-message,
+    and closing it would then wait forever."""
+    if _learning.is_set() and not _stop.is_set():
+        _stop.set()
+        return True
+    return False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,7 +72,7 @@ class _PhaseCallback(BaseCallback):
         self._reported = self.num_timesteps
 
     def _on_step(self) -> bool:
-        if self.stopped_by_rule:
+        if self.stopped_by_rule or _stop.is_set():
             return False
         for info in self.locals["infos"]:
             episode = info.get("episode")
@@ -101,8 +115,16 @@ def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_p
         callback = _PhaseCallback(save, recipe, phase, episodes, recipe.schedule.checkpoint_steps, on_progress)
         remaining = phase.budget - int(model.num_timesteps)
         if remaining > 0:
-            model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name=phase.name,
-                        progress_bar=False)
+            _learning.set()
+            try:
+                model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name=phase.name,
+                            progress_bar=False)
+            finally:
+                _learning.clear()
+            if _stop.is_set():
+                _stop.clear()
+                save()
+                raise KeyboardInterrupt(f"{phase.name} stopped at step {model.num_timesteps}, checkpoint saved")
         wall = wall_before + time.monotonic() - started
         _save_learner(folder, model, venv, contract)
         ppo.export_policy(model, folder / f"{phase.team}.onnx", team_envs.statistics_of(venv), **contract)

@@ -29,7 +29,15 @@ from pb_pursuit.common.atomic_write import atomic_path
 from pb_pursuit.eval.evaluate import evaluate
 from pb_pursuit.policies.files import save_sb3
 from pb_pursuit.training import ppo, team_envs
-from pb_pursuit.training.phase import MODEL, STATISTICS, Phase, contract_of, train_phase, warm_learner
+from pb_pursuit.training.phase import (
+    MODEL,
+    STATISTICS,
+    Phase,
+    contract_of,
+    request_stop,
+    train_phase,
+    warm_learner,
+)
 from pb_pursuit.training.recipe import Recipe, load_recipe
 from pb_pursuit.training.run_dir import RunDirectory, commit, save_statistics
 from pb_pursuit.training.stopping import converged
@@ -41,7 +49,8 @@ OTHER = {"runner": "chaser", "chaser": "runner"}
 def train(config=None, out=None, resume=None, progress=None, workers: int | None = None) -> RunDirectory:
     """Run the recipe ``config`` (a name or YAML path) into the new directory ``out``, or continue the run
     in ``resume``; returns the run directory. ``progress(phase_name, steps_done, budget)`` hears of progress.
-    SIGTERM stops the run like Ctrl-C: the last checkpoint stays, and ``resume`` continues from it."""
+    SIGTERM and Ctrl-C stop the run with a checkpoint of the phase that was learning (a second one at once,
+    from the last checkpoint), and ``resume`` continues from it."""
     if (config is None) == (resume is None):
         raise ValueError("give either a recipe (config) and out, or resume=RUN_DIR")
     if resume is not None:
@@ -58,12 +67,16 @@ def train(config=None, out=None, resume=None, progress=None, workers: int | None
 def train_recipe(recipe: Recipe, out, resume: bool = False, progress=None, workers: int | None = None):
     """`train` for a checked `Recipe`: a new run in ``out``, or (``resume``) the continuation of the run there."""
     run = RunDirectory.open(out) if resume else RunDirectory.create(out, recipe, environment=_environment(recipe))
-    previous = signal.signal(signal.SIGTERM, _interrupt) if _main_thread() else None
+    previous = {}
+    if _main_thread():
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            if signal.getsignal(signum) is not signal.SIG_IGN:  # a job started in the background keeps ignoring it
+                previous[signum] = signal.signal(signum, _interrupt)
     try:
         _schedule(run, run.recipe, progress, workers)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     return run
 
 
@@ -208,7 +221,10 @@ def _environment(recipe: Recipe) -> dict:
 
 
 def _interrupt(signum, frame):
-    raise KeyboardInterrupt(f"signal {signum}")
+    """SIGTERM or Ctrl-C: a learning phase stops at its next step with a checkpoint (`request_stop`); outside
+    one, or at a second signal, the run stops at once (the last checkpoint stays)."""
+    if not request_stop():
+        raise KeyboardInterrupt(f"signal {signum}")
 
 
 def _main_thread() -> bool:

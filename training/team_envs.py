@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 
 import numpy as np
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnvWrapper, VecMonitor, VecNormalize
@@ -39,6 +40,7 @@ class _RunnerFactory:
         self.shaping, self.gamma, self.seed = shaping, gamma, seed
 
     def __call__(self):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group: the trainer stops us
         if self.n_chasers == 0:
             env = RunnerNavEnv(**self.game)
         else:

@@ -3,13 +3,17 @@ this process behind the same interface (`LocalBatch`). Messages are (command, pa
 answers each with ("ok", result) or ("error", "Type: message") and survives a failed call."""
 from __future__ import annotations
 
+import signal
+
 from pb_pursuit.envs.arena_batch import ArenaBatch
 
 
 def serve(remote, parent_remote, batch_args):
     """A worker process's loop: build an ArenaBatch from ``batch_args``, answer "ready" (or "error" and stop),
     then run each (command, payload) received as ``batch.command(*payload)`` and answer ("ok", result) or
-    ("error", message) until "close" or the pipe closes."""
+    ("error", message) until "close" or the pipe closes. Ctrl-C, which a terminal sends to the whole process
+    group, is left to the parent: it closes its workers when it stops (a worker dying mid-step would break it)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent_remote.close()
     batch = None
     try:

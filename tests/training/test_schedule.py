@@ -1,5 +1,6 @@
 """The schedule end to end on the smoke recipe: the phases of Algorithm 1 in order, every file of the run
-directory, policies that fly in `eval`; a run killed with SIGKILL resumes to the same phases."""
+directory, policies that fly in `eval`; a run killed with SIGKILL resumes to the same phases; SIGTERM and
+Ctrl-C stop a learning phase with a checkpoint."""
 import json
 import os
 import signal
@@ -81,6 +82,41 @@ def test_a_run_killed_mid_phase_resumes_to_the_same_phases(tmp_path):
     assert resumed.manifest["phases"][2]["steps"] == resumed.recipe.phase.max_steps
     assert (root / "phases" / "S0" / "runner.onnx").read_bytes() == s0_policy  # S0 was not trained again
     assert resumed.manifest["finished"] and load(root / "chaser.onnx", role="chaser").role == "chaser"
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_stop_signal_mid_phase_saves_a_checkpoint_and_ends_every_process(tmp_path, signum):
+    recipe = tmp_path / "long.yaml"  # an S0 that would run for many minutes, in worker processes
+    recipe.write_text("extends: smoke\nname: long\nschedule:\n  cold_start_steps: 10000000\n")
+    root = tmp_path / "stopped"
+    command = [sys.executable, "-m", "pb_pursuit.cli", "train", "--config", str(recipe), "--out", str(root)]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               start_new_session=True)
+    progress = root / "phases" / "S0" / "checkpoint" / "progress.json"
+    try:
+        deadline = time.monotonic() + 240
+        while not progress.is_file() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)  # mid-rollout, past the first checkpoint
+        before = json.loads(progress.read_text())["steps"]
+        # SIGTERM as `kill` sends it, to the trainer alone; Ctrl-C as a terminal sends it, to the whole group
+        os.kill(process.pid, signum) if signum == signal.SIGTERM else os.killpg(process.pid, signum)
+        output, _ = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert process.returncode == 130 and "continue with" in output
+    assert json.loads(progress.read_text())["steps"] > before  # saved where it stopped
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:  # no worker outlives it
+        try:
+            os.killpg(process.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail("processes of the stopped run are still alive")
+    assert not RunDirectory.open(root).manifest["phases"]
 
 
 def test_train_needs_a_recipe_or_a_run(tmp_path):
