@@ -115,13 +115,20 @@ def load_flight_day(path) -> FlightDayConfig:
         values["drones"] = tuple((role, str(d["ip"])) for role, d in drones.items())
         values["bodies"] = tuple((role, str(d.get("body", role))) for role, d in drones.items())
         values["homes"] = tuple(tuple(float(c) for c in d["home"]) for d in drones.values() if "home" in d)
-        mocap = dict(data.get("mocap") or {})
-        mocap["params"] = tuple(sorted((mocap.get("params") or {}).items()))
+        mocap = dict(_mapping("mocap", data.get("mocap")))
+        mocap["params"] = tuple(sorted(_mapping("mocap.params", mocap.get("params")).items()))
         values["mocap"] = tuple(sorted(mocap.items()))
-        values["link"] = tuple(sorted((data.get("link") or {}).items()))
+        values["link"] = tuple(sorted(_mapping("link", data.get("link")).items()))
         return FlightDayConfig(**values)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"flight-day file {path}: {exc}") from None
+
+
+def _mapping(name: str, value) -> dict:
+    """A section of the file: a mapping, or nothing (null) for its defaults."""
+    if value is None:
+        return {}
+    return check_keys(name, value, value.keys() if isinstance(value, dict) else ())
 
 
 def yaw_of(quaternion) -> float:

@@ -22,7 +22,7 @@ import numpy as np
 from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, progress, write_result
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.common.assets import find_shared
-from pb_pursuit.common.checks import check_count
+from pb_pursuit.common.checks import MAX_BENCH_STEPS, MAX_CHASERS, MAX_EPISODES, MAX_REPEATS, check_count
 from pb_pursuit.common.vocabulary import PHYSICS
 
 FLOOR_ENV = "PB_PURSUIT_FLOOR"
@@ -165,10 +165,10 @@ def run_bench(drones=3, physics="full", pyb_hz=240, ctrl_hz=48, steps=3000, repe
               floor_script=None, progress=None) -> dict:
     """Alternate floor and Simulator measurements ``repeats`` times (the best of each counts), then replay
     ``episodes`` whole episodes through the game and the Simulator."""
-    check_count("drones", drones, minimum=2)
-    check_count("steps", steps, minimum=1)
-    check_count("repeats", repeats, minimum=1)
-    check_count("episodes", episodes, minimum=1)
+    check_count("drones", drones, minimum=2, maximum=MAX_CHASERS + 1)
+    check_count("steps", steps, minimum=1, maximum=MAX_BENCH_STEPS)
+    check_count("repeats", repeats, minimum=1, maximum=MAX_REPEATS)
+    check_count("episodes", episodes, minimum=1, maximum=MAX_EPISODES)
     script = find_floor_script(floor_script)
     floor, sim = [], []
     for _ in range(repeats):
@@ -217,7 +217,7 @@ def run_training_bench(rollouts: int = 2, n_steps: int = 512) -> dict:
     from pb_pursuit.training import ppo, throughput
     from pb_pursuit.training.recipe import load_recipe
 
-    check_count("rollouts", rollouts, minimum=1)
+    check_count("rollouts", rollouts, minimum=1, maximum=MAX_REPEATS)
     recipe = throughput.smaller_rollouts(load_recipe("paper"), n_steps)
     result = throughput.training_throughput(recipe, "runner", rollouts)
     venv = DummyVecEnv([lambda: gymnasium.make("pb_pursuit/Runner-v0", velocities=True)])
@@ -268,7 +268,7 @@ def run_tag_bench(repeats: int = 20) -> dict:
     from pb_pursuit.core.simulator import Simulator
     from pb_pursuit.sim2real.tag_localizer import TagLocalizer, look_at, tello_camera_matrix, vertical_fov
 
-    check_count("repeats", repeats, minimum=1)
+    check_count("repeats", repeats, minimum=1, maximum=MAX_REPEATS)
     matrix, target = tello_camera_matrix(), np.array([1.5, 0.3, 0.1])
     localizer = TagLocalizer(matrix, tag_size=0.16)
     rows = []

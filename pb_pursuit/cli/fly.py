@@ -7,7 +7,7 @@ import threading
 
 from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, write_result
 from pb_pursuit.cli.tables import results_table
-from pb_pursuit.common.checks import check_count
+from pb_pursuit.common.checks import MAX_EPISODES, MAX_SEED, check_count
 
 
 def register(sub) -> None:
@@ -37,8 +37,8 @@ def run(args) -> int:
 
     try:
         check_outputs(args, inputs=(args.config,))
-        check_count("--episodes", args.episodes, minimum=1)
-        check_count("--seed", args.seed)
+        check_count("--episodes", args.episodes, minimum=1, maximum=MAX_EPISODES)
+        check_count("--seed", args.seed, maximum=MAX_SEED)
         config = load_flight_day(args.config)
         with open_flight_day(config, args.runner, args.chasers, twin=args.twin) as day:
             console.print(f"flying {args.episodes} episode(s), logs in {config.log_dir}")

@@ -15,7 +15,7 @@ import numpy as np
 
 from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, progress, write_result
 from pb_pursuit.cli.tables import results_table
-from pb_pursuit.common.checks import check_choice, check_count
+from pb_pursuit.common.checks import MAX_EPISODES, MAX_SEED, check_choice, check_count
 from pb_pursuit.policies import StraightRunner, load
 from pb_pursuit.policies.released import ALL_AXES, DEFAULT_AXES, ReleasedPolicy, find_released
 
@@ -105,7 +105,8 @@ TRIALS = {"runner": runner_trial, "chaser": chaser_trial}
 def sweep(role: str = "runner", axes=ALL_AXES, episodes: int = 10, seed: int = 100, progress=None) -> list[dict]:
     """`runner_trial` or `chaser_trial` for every convention in ``axes`` (default all 48), best first."""
     check_choice("role", role, sorted(TRIALS))
-    check_count("episodes", episodes, minimum=1)
+    check_count("episodes", episodes, minimum=1, maximum=MAX_EPISODES)
+    check_count("seed", seed, maximum=MAX_SEED)
     rows = [TRIALS[role](a, episodes=episodes, seed=seed, progress=progress) for a in axes]
     success, distance = ("reached", "final distance [m]") if role == "runner" else ("captured", "closest gap [m]")
     return sorted(rows, key=lambda r: (-r[success], r[distance]))

@@ -7,6 +7,7 @@ from rich.text import Text
 
 from pb_pursuit.cli.output import console, fail
 from pb_pursuit.cli.tables import results_table
+from pb_pursuit.common.checks import MAX_WORKERS, check_count
 
 
 def register(sub) -> None:
@@ -65,8 +66,8 @@ def run(args) -> int:
     try:
         if args.resume is not None and args.out is not None:
             raise ValueError("--out goes with --config; a resumed run continues in its own directory")
-        if args.workers is not None and args.workers < 1:
-            raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        if args.workers is not None:
+            check_count("--workers", args.workers, minimum=1, maximum=MAX_WORKERS)
         out = args.out
         recipe = load_recipe(args.config) if args.config is not None else None
         if recipe is not None and out is None:

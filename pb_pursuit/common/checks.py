@@ -10,6 +10,17 @@ import numbers
 
 import numpy as np
 
+from pb_pursuit.common.yaml_files import excerpt
+
+# Bounds far above any real use, so that a slip (10**30 episodes) is refused at once instead of running for
+# ever or allocating what the machine does not have.
+MAX_CHASERS = 100  # chasers of one game (the paper flies 1 to 4)
+MAX_EPISODES = 10**6  # episodes of one evaluation, sweep or flight day
+MAX_WORKERS = 1024  # processes or Ray actors
+MAX_SEED = 2**32 - 1  # episode e is seeded with seed + e: a 32-bit seed leaves room for every episode
+MAX_BENCH_STEPS = 10**7  # control steps of one benchmark measurement
+MAX_REPEATS = 100  # repeated measurements
+
 
 def is_count(value) -> bool:
     """Whether ``value`` is an integer (Python or numpy) and not a bool."""
@@ -39,11 +50,23 @@ def check_choice(name: str, value, choices) -> object:
     return value
 
 
+def is_number(value) -> bool:
+    """Whether ``value`` is a finite real number (Python or numpy), not a bool."""
+    return (isinstance(value, (numbers.Real, np.floating, np.integer)) and not isinstance(value, (bool, np.bool_))
+            and math.isfinite(float(value)))
+
+
+def check_number(name: str, value) -> float:
+    """``value`` as a float; ValueError unless it is a finite number (a bool or a string is not a number)."""
+    if not is_number(value):
+        raise ValueError(f"{name} must be a finite number, got {excerpt(value)}")
+    return float(value)
+
+
 def check_positive(name: str, value) -> float:
     """``value`` as a float; ValueError unless it is a finite number > 0 (a bool is not a number)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.floating, np.integer)) \
-            or not math.isfinite(float(value)) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    if not is_number(value) or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {excerpt(value)}")
     return float(value)
 
 

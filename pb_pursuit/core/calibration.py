@@ -19,7 +19,7 @@ import numpy as np
 import yaml
 
 from pb_pursuit.common.atomic_write import write_text
-from pb_pursuit.common.checks import check_keys
+from pb_pursuit.common.checks import check_keys, check_number
 from pb_pursuit.common.yaml_files import read_yaml
 
 AXES = ("forward", "left", "up", "yaw_rate")
@@ -96,6 +96,11 @@ def read_calibration(path: str | os.PathLike) -> Calibration:
         _check_keys(sections[name], set(AXES), set(), f"{path}: {name}")
     for axis, fit in sections["fit"].items():
         _check_keys(fit, _FIT_KEYS, _FIT_KEYS, f"{path}: fit: {axis}")
+        for key, value in fit.items():
+            check_number(f"{path}: fit: {axis}: {key}", value)
+    for name in ("params", "dead_time", "simulator_lag"):
+        for key, value in sections[name].items():
+            check_number(f"{path}: {name}: {key}", value)
     delay = data["action_delay"]
     if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not (np.isfinite(delay) and delay >= 0):
         raise ValueError(f"{path}: action_delay must be a number >= 0 [s], got {delay!r}")

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from pb_pursuit.common.assets import urdf_path
+from pb_pursuit.common.checks import check_number
 from pb_pursuit.core.calibration import read_calibration
 
 GRAVITY = 9.81  # m/s^2, standard gravity as in the paper (g_z = 9.81)
@@ -71,8 +72,7 @@ class TelloParams:
             value = getattr(self, field.name)
             if isinstance(value, tuple):
                 continue
-            if not np.isfinite(value):
-                raise ValueError(f"TelloParams.{field.name} must be finite, got {value!r}")
+            check_number(f"TelloParams.{field.name}", value)
         positive = ("mass", "ixx", "iyy", "izz", "kf", "km", "max_rpm", "prop_radius", "motor_tau", "vmax",
                     "yaw_rate_max", "vel_gain_xy", "vel_gain_z", "vel_gain_yaw", "vel_tau_xy", "vel_tau_z",
                     "vel_tau_yaw", "vel_track_gain", "max_tilt", "att_gain", "rate_gain_rp",

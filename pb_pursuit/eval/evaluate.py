@@ -1,7 +1,7 @@
 """`evaluate`: episodes between a runner and a chaser policy, summed up with intervals."""
 from __future__ import annotations
 
-from pb_pursuit.common.checks import check_choice, check_count
+from pb_pursuit.common.checks import MAX_EPISODES, MAX_SEED, MAX_WORKERS, check_choice, check_count
 from pb_pursuit.common.vocabulary import BACKENDS
 from pb_pursuit.eval.results import summarise
 from pb_pursuit.game import FlightGeometry
@@ -21,9 +21,9 @@ def evaluate(runner: str, chasers: str, episodes: int, scenario: str = "paper-te
 
     Everything is checked before any episode runs: bad specs, contracts that do not fit the game and unknown
     settings raise ValueError (FileNotFoundError for a missing file)."""
-    check_count("episodes", episodes, minimum=1)
-    check_count("workers", workers, minimum=1)
-    check_count("seed", seed)
+    check_count("episodes", episodes, minimum=1, maximum=MAX_EPISODES)
+    check_count("workers", workers, minimum=1, maximum=MAX_WORKERS)
+    check_count("seed", seed, maximum=MAX_SEED)
     check_choice("backend", backend, BACKENDS)
     # the simulator only when episodes are flown: the flight laptop imports this package's results and specs
     from pb_pursuit.eval import backends

@@ -24,7 +24,7 @@ import numpy as np
 
 from pb_pursuit.common.checks import check_count
 from pb_pursuit.core.calibration import read_dead_time
-from pb_pursuit.perturb.settings import resolve_settings
+from pb_pursuit.perturb.settings import naming_the_file, resolve_settings
 
 # "tello": no published measurement of the Tello's `rc` command latency exists, so this preset is a documented
 # assumption: Wi-Fi UDP to the drone plus the firmware's command pick-up, tens of milliseconds with jitter and
@@ -72,7 +72,11 @@ class Latency:
         a path to a YAML file holding such a dict (optionally under a ``latency:`` key), or a Latency."""
         if isinstance(spec, Latency):
             return spec
-        spec = resolve_settings(spec, PRESETS, "latency", "latency")
+        with naming_the_file(spec):
+            return cls._from_settings(resolve_settings(spec, PRESETS, "latency", "latency"))
+
+    @classmethod
+    def _from_settings(cls, spec: dict) -> Latency:
         preset = spec.pop("preset", "none")
         if preset not in PRESETS:
             raise ValueError(f"latency preset must be one of {sorted(PRESETS)}, got {preset!r}")

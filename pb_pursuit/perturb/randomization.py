@@ -32,7 +32,7 @@ import dataclasses
 import numpy as np
 
 from pb_pursuit.core.params import TelloParams
-from pb_pursuit.perturb.settings import resolve_settings
+from pb_pursuit.perturb.settings import naming_the_file, resolve_settings
 
 GUST_TAU = 1.0  # s, correlation time of the gust force (indoor air currents drift over about a second)
 
@@ -157,7 +157,11 @@ class Randomization:
         against ``nominal`` (default the shipped Tello)."""
         if isinstance(spec, Randomization):
             return spec
-        spec = resolve_settings(spec, PRESETS, "randomization", "randomization")
+        with naming_the_file(spec):
+            return cls._from_settings(resolve_settings(spec, PRESETS, "randomization", "randomization"), nominal)
+
+    @classmethod
+    def _from_settings(cls, spec: dict, nominal: TelloParams | None) -> Randomization:
         known = set(_SCALAR_FIELDS) | set(_GROUPS) | set(SENSOR_NAMES)
         unknown = sorted(set(spec) - known)
         if unknown:

@@ -2,6 +2,7 @@
 latency specs), resolved to one dict."""
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 from pb_pursuit.common.yaml_files import excerpt, read_yaml
@@ -25,3 +26,15 @@ def resolve_settings(spec, presets: dict, section: str, what: str) -> dict:
     if not isinstance(spec, dict):
         raise ValueError(f"{what} must be a preset name, a dict or a YAML path, got {excerpt(spec)}")
     return dict(spec)
+
+
+@contextlib.contextmanager
+def naming_the_file(spec):
+    """While the settings of ``spec`` are checked: a ValueError names the YAML file they came from, if any."""
+    try:
+        yield
+    except ValueError as exc:
+        from_file = isinstance(spec, (str, Path)) and Path(spec).suffix in (".yaml", ".yml")
+        if from_file and str(spec) not in str(exc):
+            raise ValueError(f"{spec}: {exc}") from None
+        raise

@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 
 from pb_pursuit.cli import main
 
-BAD_COUNTS = ["0", "-3", "abc", "nan", "1.5", "", "1e999", "--"]
+BAD_COUNTS = ["0", "-3", "abc", "nan", "1.5", "", "1e999", "--", "1" + "0" * 30]  # the last: a slip, not a run
 # (the valid base command, the option whose every value in BAD_COUNTS is refused)
 CASES = [
     (["eval", "--runner", "apf", "--chasers", "pid", "--max-steps", "5"], "--episodes"),
@@ -22,7 +22,7 @@ CASES = [
 ]
 
 
-@settings(max_examples=60, deadline=None, derandomize=True,
+@settings(max_examples=120, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(case=st.sampled_from(CASES), value=st.sampled_from(BAD_COUNTS))
 def test_a_bad_count_is_refused_with_status_2(tmp_path, monkeypatch, capsys, case, value):
@@ -49,3 +49,14 @@ def test_bad_names_and_paths_are_refused_with_status_2(tmp_path, monkeypatch, ca
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 2
     assert capsys.readouterr().err.strip()
+
+
+@pytest.mark.parametrize("argv", [["eval", "--runner", "apf", "--chasers", "pid", "--seed", str(2**40)],
+                                  ["bench", "--drones", str(10**6)],
+                                  ["released", "--seed", str(2**40)],
+                                  ["fly", "--twin", "--config", str(CONFIG), "--seed", str(2**40)]])
+def test_seeds_and_sizes_beyond_their_bounds_are_refused_before_any_work(tmp_path, monkeypatch, capsys, argv):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert "must be an integer in" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
