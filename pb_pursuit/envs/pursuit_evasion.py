@@ -31,10 +31,12 @@ omega_max). ``action_dim=3`` drops the yaw rate (held at 0), like the authors' r
 Every step, each agent still in the game: -w1 / T_max. Runner: +C1 on reaching the target, -C2 on a crash
 (a chaser, a wall, the floor or the ceiling), C1 (1 - |p_rg,T| / |p_rg,0|) at the timeout. Chaser i: +C1
 when the team captures the runner or drives it into a wall, -C2 when it crashes (wall, floor, ceiling, target
-or a teammate: it then leaves the game), -C2 on every step it is closer than d_eps to a teammate (the paper's
-Heaviside term; ``too_close="per_approach"``: once per approach). With ``crash_cost="remaining"`` (the
-default) a crash also costs what staying in could still have cost (the remaining step penalties, and for a
-chaser the most too-close penalties left), the runner's timeout term is held at >= -C2 and the chasers pay
+or a teammate: it then leaves the game), -C2 each time it comes closer than d_eps to a teammate
+(``too_close="per_approach"``, the default; ``"per_step"``: on every step it is that close, as the paper's
+Heaviside term reads, under which the chasers learn to keep apart and not to capture). With
+``crash_cost="remaining"`` (the default) a crash also costs what staying in could still have cost (the
+remaining step penalties, and per step the most too-close penalties left), the runner's timeout term is held
+at >= -C2 and the chasers pay
 their remaining step penalties when the runner reaches, so that crashing never pays; ``crash_cost="paper"``
 is the literal rule, under which a learner is paid to crash early. See `pb_pursuit.game.referee` for why each
 open case was decided so.

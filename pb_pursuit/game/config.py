@@ -5,7 +5,7 @@ import dataclasses
 
 import numpy as np
 
-from pb_pursuit.common.checks import check_choice, check_count, check_positive, check_switch
+from pb_pursuit.common.checks import MAX_CHASERS, check_choice, check_count, check_positive, check_switch
 from pb_pursuit.common.vocabulary import ACT_DIMS, DYNAMICS, DYNAMICS_PHYSICS, FRAMES, PHYSICS, frame_width
 from pb_pursuit.core.arena import ArenaConfig
 
@@ -13,7 +13,6 @@ YAW_SPAWNS = ("random", "zero")  # drones start with a uniform random heading, o
 TOO_CLOSE = ("per_step", "per_approach")  # the too-close penalty on every step within d_eps, or once per approach
 CRASH_COSTS = ("remaining", "paper")  # a crash also costs what staying in could still have cost, or only -C2
 JUDGES = ("contact", "distance")  # outcomes from contacts only, or also from the flights' distances
-MAX_CHASERS = 100  # a bound on what a careless value may allocate (the paper flies 1 to 4)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,7 +29,7 @@ class GameConfig:
     c1: float = 1000.0
     c2: float = 1000.0
     d_eps: float = 0.5
-    too_close: str = "per_step"
+    too_close: str = "per_approach"
     crash_cost: str = "remaining"
     judge: str = "contact"
     capture_distance: float = 0.35

@@ -9,20 +9,26 @@ drones would cost more. Decisions the paper leaves open, taken here and tested i
   them C1, like a capture. Every outcome but "reached" is the chasers' success: sr_r + sr_c = 1.
 - A chaser touching a wall, floor, ceiling, the target or another chaser crashes: it pays -C2, its motors stop
   and it leaves the game (the episode goes on for the others).
-- The too-close penalty -C2 H(d_eps - d_min): ``too_close="per_step"`` (the default) pays it on every step a
-  chaser is within d_eps of a teammate, as the paper's reward equation reads; ``"per_approach"`` pays it
-  once per approach (again only after the chaser has been at least d_eps away).
+- The too-close penalty -C2 H(d_eps - d_min): ``too_close="per_approach"`` (the default) pays it once per
+  approach (again only after the chaser has been at least d_eps away); ``"per_step"`` pays it on every step a
+  chaser is within d_eps of a teammate, as the paper's reward equation reads. Per step, one step near a
+  teammate costs as much as a capture earns, and a crash must then be charged every penalty the remaining steps
+  could bring (below) for it not to pay: returns near -10^6 that drown the capture signal. Trained so
+  (the paper recipe's first chaser phase), the chasers learned to keep apart and captured no runner in 500
+  test episodes, where PID chasers capture a third; docs/training.md has the measurements.
 - The runner's end-of-episode term C1 (1 - |p_rg,T| / |p_rg,0|) is paid at the timeout.
 - Crashing must not pay (``crash_cost="remaining"``, the default). Taken literally (``crash_cost="paper"``),
   an agent that leaves the game stops paying the existential -w1/T_max, so crashing at step t returns
   -C2 - 10 t against -10,000 for waiting out a timeout: a learner is paid to crash early, and a chaser also
   escapes every too-close penalty it would still have incurred. So a crash also costs what staying in could
-  still have cost: the remaining step penalties, and for a chaser the most too-close penalties the remaining
-  steps allow; the runner's timeout term is held at >= -C2, so that a timeout far from the target is never
-  worse than a crash; and when the runner reaches the target, the chasers pay their remaining step penalties
-  (their failure must not pay more than a timeout). The hurry to reach is kept: reaching at step t still
-  returns C1 - 10 t. No agent's return is then higher for crashing than for any ending without a crash
-  (tests/game/test_referee.py enumerates them).
+  still have cost: the remaining step penalties, and with ``too_close="per_step"`` the most too-close
+  penalties the remaining steps allow (per approach, a chaser that stays in pays no more
+  unless it comes near a teammate again); the runner's timeout term is held at >= -C2, so that
+  a timeout far from the target is never worse than a crash; and when the runner reaches the target, the
+  chasers pay their remaining step penalties (their failure must not pay more than a timeout). The hurry to
+  reach is kept: reaching at step t still returns C1 - 10 t. No agent's return is then higher for crashing
+  than for any ending without a crash (per approach: without a new approach to a teammate);
+  tests/game/test_referee.py enumerates them.
 - ``judge="distance"`` (the flights' rule, `flight-geometry`): a capture is also a chaser within
   ``capture_distance`` (0.35 m) of the runner, an arrival also the runner within ``arrival_distance`` (0.20 m)
   of the target's centre, beside the contacts (``judge="contact"``, the default).
@@ -134,15 +140,13 @@ class Referee:
 
     def _chaser_crash_cost(self, remaining: int, teammates_left: int) -> float:
         """What a chaser that crashes with ``remaining`` steps to go pays beyond C2 (``crash_cost="remaining"``):
-        the step penalties it would still have paid, and, while ``teammates_left`` are still in the game, the
-        most too-close penalties it could still have incurred (one a step per step, one every other step per
-        approach), so that no crash pays better than staying in the game whatever happens next."""
+        the step penalties it would still have paid, and per step, while ``teammates_left`` are still in the
+        game, the most too-close penalties it could still have incurred (one a step), so that no crash pays
+        better than staying in the game whatever happens next."""
         cfg = self.config
         if cfg.crash_cost != "remaining":
             return 0.0
-        too_close = 0.0
-        if teammates_left:
-            too_close = cfg.c2 * (remaining if cfg.too_close == "per_step" else remaining // 2)
+        too_close = cfg.c2 * remaining if teammates_left and cfg.too_close == "per_step" else 0.0
         return remaining * -cfg.step_penalty + too_close
 
     def _within_capture_distance(self, pos, in_game) -> bool:

@@ -86,8 +86,8 @@ def test_chaser_into_a_wall_pays_and_leaves_the_game(make_game):
                                             for a in env.agents})
         if terms.get("chaser_0"):
             break
-    remaining = 1000 - env._steps  # its step penalties and the most too-close penalties it could still have paid
-    assert rewards["chaser_0"] == pytest.approx(-10 - 1000 - remaining * (10 + 1000))
+    remaining = 1000 - env._steps  # the step penalties it would still have paid
+    assert rewards["chaser_0"] == pytest.approx(-10 - 1000 - remaining * 10)
     assert rewards["runner"] == pytest.approx(-10)
     assert env.agents == ["runner", "chaser_1"]
     for _ in range(10):  # the motors spin down through their lag

@@ -1,5 +1,6 @@
 """The referee's incentives, enumerated: with ``crash_cost="remaining"`` no agent's return is higher for crashing
-than for any ending without a crash that the same history allows; the paper's literal rule pays crashing."""
+than for any ending without a crash that the same history allows (with the too-close penalty per approach:
+without a new approach to a teammate); the paper's literal rule pays crashing."""
 import itertools
 
 import numpy as np
@@ -43,14 +44,22 @@ def runner_return(config, ending, at, final_distance=3.0):
     return total
 
 
+def approaches(close, since) -> int:
+    """Steps from ``since`` on at which chaser_1 comes within d_eps of chaser_0 after a step apart."""
+    return sum(1 for k in range(since, len(close)) if close[k] and not (k and close[k - 1]))
+
+
 def crash_pays_for_a_chaser(config) -> list:
-    """(crash history, crash return, a better-paying ending without a crash) wherever crashing pays more."""
+    """(crash history, crash return, a better-paying ending without a crash) wherever crashing pays more;
+    per approach, the endings compared are those without a new approach after the crash's step."""
     found = []
     for crash_at in range(1, T + 1):
         for prefix in itertools.product((False, True), repeat=crash_at - 1):
             crash = chaser_return(config, list(prefix) + [False] * (T - len(prefix)), "crash", crash_at)
             for rest in itertools.product((False, True), repeat=T - len(prefix)):
                 close = list(prefix) + list(rest)
+                if config.too_close == "per_approach" and approaches(close, len(prefix)):
+                    continue
                 endings = [("timeout", T)] + [(e, at) for e in ("captured", "reached", "runner_crash")
                                               for at in range(crash_at, T + 1)]
                 for ending, at in endings:
@@ -117,9 +126,21 @@ def test_a_chaser_that_crashes_while_capturing_shares_the_capture():
     referee = _referee()
     result = referee.judge([(0, 1), (1, "wall")], np.array([RUNNER, CHASER_0, FAR]), 2)
     assert result.outcome == "captured" and result.crashed == (1,)
-    crash_cost = 1000 + (T - 2) * (10000 / T + 1000)  # C2, the remaining steps, the most too-close penalties
+    crash_cost = 1000 + (T - 2) * 10000 / T  # C2 and the remaining step penalties
     assert result.rewards[1] == pytest.approx(-10000 / T - crash_cost + 1000)
     assert result.rewards[2] == pytest.approx(-10000 / T + 1000)
+    per_step = _referee(too_close="per_step")  # the paper's penalty: also the most too-close penalties left
+    result = per_step.judge([(0, 1), (1, "wall")], np.array([RUNNER, CHASER_0, FAR]), 2)
+    assert result.rewards[1] == pytest.approx(-10000 / T - crash_cost - (T - 2) * 1000 + 1000)
+
+
+def test_per_approach_a_crash_costs_no_more_than_c2_and_the_remaining_step_penalties():
+    # the scale the learners see: per step, a chaser crashing at step 1 of a 1000-step episode would be
+    # charged a million
+    referee = Referee(GameConfig(n_chasers=2))
+    referee.start(RUNNER, TARGET)
+    result = referee.judge([(1, "wall")], np.array([RUNNER, CHASER_0, FAR]), 1)
+    assert result.rewards[1] == pytest.approx(-10 - 1000 - 999 * 10)
 
 
 def test_chasers_crashing_together_are_not_charged_too_close_penalties_they_could_not_incur():
