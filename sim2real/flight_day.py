@@ -46,7 +46,7 @@ import numpy as np
 from pb_pursuit.common.checks import check_count, check_keys, check_positive
 from pb_pursuit.common.yaml_files import read_yaml
 from pb_pursuit.envs.pilots import Pilot, resolve_policy
-from pb_pursuit.eval.results import summarise
+from pb_pursuit.eval.results import start_positions, summarise
 from pb_pursuit.eval.specs import policy_spec
 from pb_pursuit.game import FLIGHT_ARENA, FlightGeometry, GameConfig, Referee
 from pb_pursuit.sim2real.tello_link import TelloError
@@ -214,7 +214,8 @@ class FlightDay:
         spawn = self.geometry.spawn(rng, self.game)
         starts = np.vstack([spawn.runner, spawn.chasers])
         row = {"seed": int(seed), "outcome": "aborted", "steps": 0, "min_chaser_distance": None, "reason": "",
-               "landed": False, "log": str(log_path)}
+               "landed": False, "log": str(log_path),
+               "starts": start_positions(spawn.target, spawn.runner, spawn.chasers)}
         rows.append(row)
         with open(log_path, "w", newline="", encoding="utf-8") as handle:
             writer = _TickLog(handle, self.config.roles, self.latencies_ms)

@@ -9,6 +9,7 @@ import numpy as np
 
 from pb_pursuit.envs.pilots import Pilot, resolve_policy
 from pb_pursuit.envs.pursuit_evasion import PursuitEvasionEnv
+from pb_pursuit.eval.results import start_positions
 from pb_pursuit.eval.specs import policy_spec
 
 
@@ -61,20 +62,24 @@ class EpisodeWorker:
             yield actions, infos, terminations
 
     def run(self, seed: int) -> dict:
-        """Episode ``seed``: its outcome, the env steps it took and the closest a chaser still in the game came
-        to the runner [m] (None without chasers)."""
-        closest, steps, infos = np.inf, -1, {}
+        """Episode ``seed``: its outcome, the env steps it took, the closest a chaser still in the game came
+        to the runner [m] (None without chasers) and where everything started (`start_positions`)."""
+        closest, steps, infos, starts = np.inf, -1, {}, None
         for _, infos, _ in self.steps(seed):
             steps += 1
             runner = infos["runner"]["pos"]
+            if starts is None:
+                starts = start_positions(infos["runner"]["target"], runner,
+                                         [info["pos"] for agent, info in infos.items() if agent != "runner"])
             for agent, info in infos.items():
                 if agent != "runner":
                     closest = min(closest, float(np.linalg.norm(info["pos"] - runner)))
         return {"seed": int(seed), "outcome": infos["runner"]["outcome"], "steps": steps,
-                "min_chaser_distance": None if np.isinf(closest) else round(closest, 6)}
+                "min_chaser_distance": None if np.isinf(closest) else round(closest, 6), "starts": starts}
 
     def run_many(self, seeds) -> list[dict]:
         return [self.run(seed) for seed in seeds]
 
     def close(self) -> None:
         self.env.close()
+

@@ -33,3 +33,11 @@ def summarise(rows: list[dict]) -> dict:
     return {"episodes": len(rows), "success_rate": len(reached) / len(rows), "success_interval": [low, high],
             "counts": {outcome: counts.get(outcome, 0) for outcome in OUTCOMES},
             "mean_steps_to_reach": sum(reached) / len(reached) if reached else None, "per_episode": rows}
+
+
+def start_positions(target, runner, chasers) -> dict:
+    """An episode's start, as its row records it (world frame, mm): {"target", "runner", "chasers"}."""
+    def rounded(position):
+        return [round(float(c), 3) for c in position]
+
+    return {"target": rounded(target), "runner": rounded(runner), "chasers": [rounded(c) for c in chasers]}

@@ -40,7 +40,8 @@ def test_the_cli_writes_the_result_and_every_episode(tmp_path, capsys):
     result = json.loads(out.read_text())
     rows = result["per_episode"]
     assert [r["seed"] for r in rows] == [0, 1, 2, 3, 4] and set(rows[0]) == {"seed", "outcome", "steps",
-                                                                          "min_chaser_distance"}
+                                                                          "min_chaser_distance", "starts"}
+    assert set(rows[0]["starts"]) == {"target", "runner", "chasers"} and len(rows[0]["starts"]["chasers"]) == 2
     reached = [r for r in rows if r["outcome"] == "reached"]
     assert result["success_rate"] == len(reached) / 5 and sum(result["counts"].values()) == 5
     assert result["success_interval"] == pytest.approx(list(wilson_interval(len(reached), 5)))
@@ -62,7 +63,7 @@ def test_the_flight_geometry_and_both_dynamics_run(tmp_path):
     (["--runner", "apf", "--chasers", "nope.onnx"], "nope.onnx does not exist"),
     (["--runner", "pid", "--chasers", "pid"], "plays ('chaser',), not 'runner'"),
     (["--runner", "apf", "--chasers", "pid", "--angle", "30"], "angle picks a line of the flight-geometry"),
-    (["--runner", "apf", "--chasers", "pid", "--episodes", "0"], "episodes must be an integer >= 1"),
+    (["--runner", "apf", "--chasers", "pid", "--episodes", "0"], "episodes must be an integer in [1, 1000000]"),
     (["--runner", "apf", "--chasers", "pid", "--n-chasers", "3", "--scenario", "flight-geometry"],
      "n_chasers must be 2, got 3"),
 ])

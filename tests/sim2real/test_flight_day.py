@@ -60,6 +60,10 @@ def test_fly_twin_runs_a_flight_day_end_to_end(config_file, tmp_path, capsys):
         assert max(float(t["runner_z"]) for t in ticks) > 0.7  # it flew
     results = (tmp_path / "logs" / "results.jsonl").read_text().splitlines()
     assert json.loads(results[-1])["per_episode"] == result["per_episode"]
+    report = tmp_path / "report.json"  # the flight day's table, as the paper's real-flight table
+    assert main(["report", str(tmp_path / "logs" / "results.jsonl"), "--out", str(tmp_path / "report"),
+                 "--json", str(report)]) == 0
+    assert json.loads(report.read_text())["per_angle"][0]["angle [deg]"] == 30
 
 
 def fly(config_file, runner="apf", chasers="pid", before=None, settle_s=0.0, **twin_options):

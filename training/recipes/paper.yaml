@@ -2,7 +2,7 @@
 #
 #                     paper (18 Unity arenas)        here
 #   S0 cold start     not stated                     1.5M steps
-#   phase stop test   after 1M episodes, l_sw 1000   after 2000 episodes, window 1000 episodes
+#   phase stop test   after 1M episodes, l_sw 1000   after 6000 episodes, window 1000 episodes
 #   phase budget      not stated                     3M steps
 #   ws, eta, k_max    500, 0.1, 10                   500, 0.1, 10
 #
@@ -18,6 +18,7 @@ game:
   scenario: random
   randomization: tello
   latency: tello
+  too_close: per_approach   # the game's default; per_step (the paper's) drowned the chasers' capture signal
 shaping:
   runner: 100.0             # Phi = -100 d; 0 is the paper's sparse reward, which S0 does not learn from here
   chaser: 100.0
@@ -48,6 +49,6 @@ schedule:
   checkpoint_steps: 100000
 phase:
   max_steps: 3000000
-  min_episodes: 2000
+  min_episodes: 6000        # 2000 ended the first chaser phase at 819k steps, its chasers still hovering
   window: 1000
   min_delta: 50.0
