@@ -429,7 +429,7 @@ def open_flight_day(config: FlightDayConfig, runner: str, chasers: str, twin: bo
     from pb_pursuit.sim2real.mocap import MocapAdapter
     from pb_pursuit.sim2real.tello_link import TelloLink
 
-    server, links = None, {}
+    server, links, mocap = None, {}, None
     try:
         link_options = dict(config.link)
         mocap_options = dict(config.mocap)
@@ -462,6 +462,8 @@ def open_flight_day(config: FlightDayConfig, runner: str, chasers: str, twin: bo
     finally:
         for link in links.values():
             link.close()
+        if mocap is not None:
+            mocap.close()
         if server is not None:
             server.close()
 

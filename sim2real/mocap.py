@@ -7,8 +7,10 @@ staleness and a velocity estimate, whatever the source.
 
 Sources (``system``): the `motioncapture` library's backends ("optitrack", "vrpn" as the paper's flights used,
 "vicon", "qualisys", "mock", with their ``params`` dict), "twin" (``params={"twin": TelloTwin}``: the
-simulator's poses, already Z up) and "replay" (``params={"log": path}``: a CSV of recorded poses with the
-columns t, name, x, y, z, qx, qy, qz, qw in the system's own axes, replayed one frame per call).
+simulator's poses, already Z up), "stream" (``params={"port": PORT, "host": "127.0.0.1"}``: the frames a twin in
+another process streams, `pb_pursuit.sim2real.pose_stream`, Z up; ``pb-pursuit twin --pose-port PORT``) and
+"replay" (``params={"log": path}``: a CSV of recorded poses with the columns t, name, x, y, z, qx, qy, qz, qw in
+the system's own axes, replayed one frame per call).
 
 Axes: a Y-up system (``up_axis="y"``, the default: OptiTrack and VRPN setups usually are) is turned Z-up by a
 +90 deg rotation about x, (x, y, z) -> (x, -z, y), applied to positions and orientations alike; ``up_axis="z"``
@@ -18,14 +20,17 @@ leaves them. A body the system does not report, or last reported more than ``sta
 from __future__ import annotations
 
 import dataclasses
+import select
+import socket
 import time
 
 import numpy as np
 
-from pb_pursuit.common.checks import check_choice, check_positive
+from pb_pursuit.common.checks import check_choice, check_count, check_positive
+from pb_pursuit.sim2real.pose_stream import MAX_FRAME_BYTES, parse_poses
 
 LIBRARY_SYSTEMS = ("optitrack", "vrpn", "vicon", "qualisys", "mock")
-SYSTEMS = LIBRARY_SYSTEMS + ("twin", "replay")
+SYSTEMS = LIBRARY_SYSTEMS + ("twin", "stream", "replay")
 UP_AXES = ("y", "z")
 _Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 _Y_UP_TO_Z_UP_QUAT = np.array([np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)])  # xyzw: +90 deg about x
@@ -85,6 +90,51 @@ class _TwinSource:
         return poses
 
 
+class _StreamSource:
+    """The latest frame a twin streamed to ``host:port`` (waiting up to ``wait_s`` for one); datagrams that are
+    not frames are counted in ``errors`` and skipped. A pose's time is the sender's, on this clock: the
+    smallest arrival-minus-sent gap seen so far is taken as the clocks' offset, so that a frame that waited in
+    the socket's buffer is as old as it is, not as fresh as the moment it was read."""
+
+    live = True
+
+    def __init__(self, params):
+        self.address = (str(params.get("host", "127.0.0.1")), check_count("port", params.get("port"), minimum=1,
+                                                                         maximum=65535))
+        self.wait_s = check_positive("wait_s", params.get("wait_s", 0.1))
+        self.errors, self.offset = 0, float("inf")
+        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.socket.bind(self.address)
+        except OSError as exc:
+            self.socket.close()
+            raise OSError(f"cannot listen for the pose stream on {self.address[0]}:{self.address[1]}: {exc}") from exc
+        self.socket.setblocking(False)
+
+    def frame(self) -> dict:
+        latest = None
+        ready, _, _ = select.select([self.socket], [], [], self.wait_s)
+        while ready:  # every datagram waiting: the newest frame counts
+            try:
+                data = self.socket.recv(MAX_FRAME_BYTES + 1)
+            except BlockingIOError:
+                break
+            frame = parse_poses(data)
+            if frame is None:
+                self.errors += 1
+                continue
+            self.offset = min(self.offset, time.monotonic() - frame[0])
+            if latest is None or frame[0] > latest[0]:
+                latest = frame
+        if latest is None:
+            return {}
+        t = latest[0] + self.offset
+        return {name: (np.array(p, dtype=float), np.array(q, dtype=float), t) for name, (p, q) in latest[1].items()}
+
+    def close(self) -> None:
+        self.socket.close()
+
+
 class _ReplaySource:
     """Frames of a recorded log: rows of (t, name, x, y, z, qx, qy, qz, qw), one time stamp per frame."""
 
@@ -135,6 +185,11 @@ class MocapAdapter:
                 raise ValueError("system 'twin' needs params={'twin': a TelloTwin}")
             self.source = _TwinSource(params)
             self.up_axis = "z"  # the simulator is Z up already
+        elif system == "stream":
+            if "port" not in params:
+                raise ValueError("system 'stream' needs params={'port': the port the twin streams its poses to}")
+            self.source = _StreamSource(params)
+            self.up_axis = "z"
         elif system == "replay":
             if "log" not in params:
                 raise ValueError("system 'replay' needs params={'log': path of a recorded pose log}")
@@ -176,3 +231,9 @@ class MocapAdapter:
     def velocity(self, name: str) -> np.ndarray:
         """The body's smoothed velocity [m/s] (zeros until two valid frames have come)."""
         return self._velocity.get(name, np.zeros(3)).copy()
+
+    def close(self) -> None:
+        """Release the source's connection or socket."""
+        close = getattr(self.source, "close", None)
+        if close is not None:
+            close()

@@ -20,6 +20,11 @@ one whose motors were stopped, is held on the floor. Like a Tello, a flying dron
 Faults for tests: ``loss`` (the fraction of datagrams dropped each way, seeded) and `silence` (a drone's radio
 dies: it neither hears nor answers).
 
+Motion capture: in the same process, `poses` (``MocapAdapter("twin", {"twin": twin})``); for a flight script in
+another process, ``pose_port`` streams every physics tick's poses as one UDP datagram to ``pose_host`` (loopback)
+and that port, read by ``MocapAdapter("stream", {"port": PORT})`` (`pb_pursuit.sim2real.pose_stream` has the
+format), with the drones named ``bodies`` (default: their addresses).
+
 This module is the only part of the sim2real package that imports the simulator (PyBullet).
 """
 from __future__ import annotations
@@ -34,7 +39,7 @@ import time
 import numpy as np
 
 from pb_pursuit.common.checks import check_count, check_positive
-from pb_pursuit.sim2real import protocol
+from pb_pursuit.sim2real import pose_stream, protocol
 
 log = logging.getLogger(__name__)
 TAKEOFF_HEIGHT = 0.8  # m, the SDK's takeoff height
@@ -69,10 +74,17 @@ class TelloTwin:
     def __init__(self, n_drones: int = 1, positions=None, host_prefix: str = "127.0.0.", first: int = 2,
                  cmd_port: int = 8889, state_port: int = 8890, physics: str = "full", pyb_hz: int = 240,
                  ctrl_hz: int = 48, rc_full_scale: float = 2.0, yaw_full_scale: float = 1.75,
-                 latency_s: float = 0.05, loss: float = 0.0, seed: int = 0, arena=None, auto_land_s: float = 15.0):
+                 latency_s: float = 0.05, loss: float = 0.0, seed: int = 0, arena=None, auto_land_s: float = 15.0,
+                 pose_port: int | None = None, pose_host: str = "127.0.0.1", bodies=None):
         from pb_pursuit.core.simulator import Simulator  # the twin only: a flight laptop never imports PyBullet
 
         self.n = check_count("n_drones", n_drones, minimum=1, maximum=200)
+        self.bodies = [f"{host_prefix}{first + k}" for k in range(self.n)] if bodies is None else list(bodies)
+        if len(self.bodies) != self.n or len(set(self.bodies)) != self.n or not all(
+                isinstance(b, str) and b for b in self.bodies):
+            raise ValueError(f"bodies must name each of the {self.n} drones once, got {bodies!r}")
+        self._pose_target = None if pose_port is None else (
+            pose_host, check_count("pose_port", pose_port, minimum=1, maximum=65535))
         if not 0.0 <= loss < 1.0:
             raise ValueError(f"loss must be a fraction in [0, 1), got {loss!r}")
         self.cmd_port, self.state_port = cmd_port, state_port
@@ -102,6 +114,9 @@ class TelloTwin:
             self.close()
             raise
         self._pose_time = time.monotonic()
+        self._pose_socket = None
+        if self._pose_target is not None:
+            self._pose_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._running = False
         self._threads: list[threading.Thread] = []
 
@@ -125,6 +140,9 @@ class TelloTwin:
         self._threads = []
         for drone in self.drones:
             drone.socket.close()
+        if getattr(self, "_pose_socket", None) is not None:
+            self._pose_socket.close()
+            self._pose_socket = None
         if getattr(self, "sim", None) is not None:
             self.sim.close()
             self.sim = None
@@ -261,6 +279,14 @@ class TelloTwin:
                     commands[k] = self._command(drone, pos[k], time.monotonic())
                 self.sim.step(commands)
                 self._pose_time = time.monotonic()
+                state = self.sim.state
+                if self._pose_socket is not None:
+                    frame = pose_stream.format_poses(self._pose_time, self.bodies, state.pos, state.quat)
+            if self._pose_socket is not None:
+                try:
+                    self._pose_socket.sendto(frame, self._pose_target)
+                except OSError:
+                    pass  # nobody listening yet
 
     def _command(self, drone: _Drone, pos, now: float) -> np.ndarray:
         """This tick's body velocity command of one drone, and its mode's progress (replies on arrival)."""

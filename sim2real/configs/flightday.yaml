@@ -7,7 +7,7 @@ drones:
   chaser_1: {ip: 192.168.10.13, body: chaser_1, home: [0.0, 0.1]}
 target_body: null           # the box's rigid body name; null: the scenario's box position
 mocap:
-  system: vrpn              # optitrack, vrpn, vicon, qualisys, mock
+  system: vrpn              # optitrack, vrpn, vicon, qualisys, mock; stream: a `pb-pursuit twin` elsewhere
   params: {hostname: 192.168.10.2}
   up_axis: y                # the system's up axis; poses are turned Z up
   stale_s: 0.1              # a body older than this is lost

@@ -5,6 +5,8 @@ import json
 import os
 import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -198,3 +200,33 @@ def test_the_emergency_stop_ends_the_day_with_every_motor_off(config_file, caplo
         assert all(d.commands["emergency"] >= 1 for d in day.twin.drones)
     assert len(result["per_episode"]) == 1 and result["per_episode"][0]["reason"] == "emergency key"
     assert "EMERGENCY" in caplog.text
+
+
+def test_a_flight_day_flies_a_twin_served_by_another_process(config_file, tmp_path):
+    """`pb-pursuit twin` in its own process, the flight day connecting to it as to real drones (their addresses,
+    the state port, the mocap stream): nothing in the flight day knows it is a simulator."""
+    state_port, pose_port = free_port(), free_port()
+    text = config_file.read_text()
+    for k, ip in enumerate(("192.168.10.11", "192.168.10.12", "192.168.10.13")):
+        text = text.replace(ip, f"127.0.0.{2 + k}")
+    text = text.replace("system: vrpn", "system: stream").replace("{hostname: 192.168.10.2}", f"{{port: {pose_port}}}")
+    text = text.replace("state_port: ", f"state_port: {state_port}  # ").replace("angle: 30", "angle: 60")
+    config_file.write_text(text)
+    server = subprocess.Popen([sys.executable, "-m", "pb_pursuit.cli", "twin", "--drones", "3", "--state-port",
+                               str(state_port), "--pose-port", str(pose_port), "--seconds", "240"],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        printed = []
+        while not printed or "Ctrl-C" not in printed[-1] and len(printed) < 30:  # the drones, then the mocap
+            printed.append(server.stdout.readline())
+        printed = " ".join("".join(printed).split())
+        assert "127.0.0.2:8889" in printed and "body runner" in printed and f"127.0.0.1:{pose_port}" in printed
+        config = load_flight_day(config_file)
+        with open_flight_day(config, "apf", "pid") as day:
+            result = day.run(1, seed=2)
+        row = result["per_episode"][0]
+        assert row["outcome"] != "aborted", row["reason"]
+        assert row["landed"] and len(read_log(row["log"])) > 20
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)
+        server.wait(timeout=30)

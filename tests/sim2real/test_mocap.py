@@ -1,5 +1,6 @@
 """The mocap adapter: Y-up to Z-up for positions and orientations, bodies lost and stale, the velocity estimate,
 over the motioncapture library's mock backend, the twin and a replayed log."""
+import socket
 import time
 
 import numpy as np
@@ -55,6 +56,39 @@ def test_the_twin_source_estimates_velocity_and_goes_stale():
         assert not mocap.poses()["runner"].valid
 
 
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def test_the_pose_stream_of_a_twin_reads_as_its_own_poses_and_survives_garbage():
+    from pb_pursuit.sim2real.twin import TelloTwin
+
+    port = free_port()
+    mocap = MocapAdapter("stream", {"port": port}, bodies=["runner", "chaser_0"], stale_s=0.2)
+    try:
+        with TelloTwin(n_drones=2, pose_port=port, bodies=["runner", "chaser_0"]) as twin:
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as hostile:
+                for junk in (b"", b"\xff\xfe", b"[" * 5000, b'{"bodies": {"runner": [1, 2]}}', b"x" * 60_001):
+                    hostile.sendto(junk, ("127.0.0.1", port))
+                with twin._lock:
+                    twin.drones[1].mode = "flying"
+                    twin.drones[1].current = (0, 50, 0, 0)  # 1 m/s forward
+                for _ in range(30):
+                    poses = mocap.poses()
+                truth = twin.poses()
+            assert mocap.source.errors >= 4  # the junk was counted, not flown
+            for name, ip in zip(("runner", "chaser_0"), twin.addresses):
+                assert poses[name].valid
+                np.testing.assert_allclose(poses[name].position, truth[ip][0], atol=0.06)  # a frame or two behind
+            assert mocap.velocity("chaser_0")[0] == pytest.approx(1.0, abs=0.3)
+        time.sleep(0.3)
+        assert not any(pose.valid for pose in mocap.poses().values())  # the twin stopped: no frames, stale
+    finally:
+        mocap.close()
+
+
 def test_a_replayed_log_and_a_lost_body(tmp_path):
     log = tmp_path / "poses.csv"
     rows = ["t,name,x,y,z,qx,qy,qz,qw"]
@@ -78,3 +112,5 @@ def test_bad_adapter_settings_are_refused():
         MocapAdapter("mock", up_axis="x")
     with pytest.raises(ValueError, match="twin"):
         MocapAdapter("twin")
+    with pytest.raises(ValueError, match="port"):
+        MocapAdapter("stream")
