@@ -47,3 +47,16 @@ def fly(sim, cmd, seconds):
         sim.step(cmd)
         states.append(sim.state)
     return states
+
+
+@pytest.fixture
+def bounded_memory():
+    """Fails the test if it raised the process's peak memory (its high-water mark) by more than 300 MiB: a fuzz
+    case that inflates (an alias bomb grew past 1.9 GB, a million chasers ran the machine out of memory) must be
+    refused before it allocates."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    yield
+    grown = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert grown < 300, f"the peak memory grew by {grown:.0f} MiB"

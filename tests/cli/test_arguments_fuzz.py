@@ -25,7 +25,7 @@ CASES = [
 @settings(max_examples=120, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(case=st.sampled_from(CASES), value=st.sampled_from(BAD_COUNTS))
-def test_a_bad_count_is_refused_with_status_2(tmp_path, monkeypatch, capsys, case, value):
+def test_a_bad_count_is_refused_with_status_2(bounded_memory, tmp_path, monkeypatch, capsys, case, value):
     monkeypatch.chdir(tmp_path)
     base, option = case
     argv = [a if a != "sim2real/configs/flightday.yaml" else str(CONFIG) for a in base] + [f"{option}={value}"]

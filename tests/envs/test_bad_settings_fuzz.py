@@ -3,7 +3,7 @@ no PyBullet client outlives a failed construction (hypothesis draws the values, 
 import gymnasium as gym
 import pybullet as p
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pb_pursuit import Simulator, pursuit_evasion_v0
@@ -38,9 +38,10 @@ FIELDS = ("n_chasers", "vmax", "omega_max", "action_dim", "max_steps", "d_eps", 
           "too_close", "crash_cost", "judge", "pyb_hz", "ctrl_hz", "dynamics", "physics", "capture_distance")
 
 
-@settings(max_examples=120, deadline=None, derandomize=True)
+@settings(max_examples=120, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(field=st.sampled_from(FIELDS), value=BAD_VALUES)
-def test_any_value_of_any_setting_is_taken_or_refused_cleanly(field, value):
+def test_any_value_of_any_setting_is_taken_or_refused_cleanly(bounded_memory, field, value):
     before = clients()
     try:
         env = pursuit_evasion_v0.parallel_env(**{field: value})

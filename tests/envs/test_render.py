@@ -1,7 +1,9 @@
 """Headless rendering: frames show the scene where a pinhole projection says, the envs' render modes,
 PettingZoo's render results (Gymnasium's render check is in test_game.py), and `pb-pursuit view --video`."""
 import json
+import subprocess
 import sys
+import time
 
 import cv2
 import numpy as np
@@ -154,6 +156,26 @@ def test_view_records_an_mp4_headless(tmp_path):
     first, last = frames[0].astype(int), frames[-1].astype(int)
     assert first.std() > 10  # a scene, not a blank frame
     assert np.abs(last - first).sum(axis=2).max() > 60  # the drones moved between the first and the last frame
+
+
+def test_view_killed_mid_recording_leaves_a_temporary_that_its_next_run_removes(tmp_path):
+    video = tmp_path / "episode.mp4"
+    command = [sys.executable, "-m", "pb_pursuit.cli", "view", "--runner", "apf", "--chasers", "pid", "--video",
+               str(video), "--scenario", "flight-geometry"]  # seconds of rendering at 320 x 240
+    child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while not list(tmp_path.glob("episode.*.tmp.mp4")) and time.monotonic() < deadline and child.poll() is None:
+            time.sleep(0.05)
+        assert child.poll() is None, "the episode ended before it could be killed"
+    finally:
+        child.kill()
+        child.wait(timeout=30)
+    orphans = list(tmp_path.glob("episode.*.tmp.mp4"))
+    assert len(orphans) == 1 and orphans[0].name.startswith(f"episode.{child.pid}-") and not video.exists()
+    assert main(["view", "--runner", "apf", "--chasers", "pid", "--video", str(video), "--max-steps", "20",
+                 "--width", "64", "--height", "48"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["episode.mp4"]  # the stale temporary is gone
 
 
 def test_view_refuses_bad_options_before_flying(tmp_path, monkeypatch, capsys):

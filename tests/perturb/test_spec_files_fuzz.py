@@ -2,8 +2,6 @@
 project reads (a valid file, then a value replaced by a hostile token, a line deleted or repeated, the text cut
 short, a byte flipped, a byte-order mark) shows that every reader either returns a checked object or raises one
 ValueError naming the file, in bounded time and memory, with a bounded message (hypothesis, derandomized)."""
-import resource
-
 import numpy as np
 import pytest
 import yaml
@@ -85,10 +83,9 @@ def mutate(text: str, data) -> bytes:
 
 
 @pytest.mark.parametrize("kind", sorted(READERS))
-def test_a_damaged_file_is_read_or_refused_naming_it(tmp_path_factory, originals, kind):
+def test_a_damaged_file_is_read_or_refused_naming_it(bounded_memory, tmp_path_factory, originals, kind):
     folder = tmp_path_factory.mktemp(kind)
     READERS[kind](_write(folder / "original.yaml", originals[kind].encode()))  # the undamaged file is read
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # the peak so far [KiB]
 
     @settings(max_examples=80, deadline=2000, derandomize=True, database=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -102,8 +99,6 @@ def test_a_damaged_file_is_read_or_refused_naming_it(tmp_path_factory, originals
             assert str(path) in message and len(message) < 1000, message[:2000]
 
     damaged()
-    grown_mib = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
-    assert grown_mib < 200, f"reading damaged {kind} files raised the peak memory by {grown_mib:.0f} MiB"
 
 
 def _write(path, raw: bytes):

@@ -44,7 +44,7 @@ def mutate(data, raw: bytes) -> bytes:
 @settings(max_examples=150, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
-def test_a_mutated_onnx_file_is_refused_or_still_works(tmp_path, good_onnx, data):
+def test_a_mutated_onnx_file_is_refused_or_still_works(bounded_memory, tmp_path, good_onnx, data):
     path = tmp_path / "mutated.onnx"
     path.write_bytes(mutate(data, good_onnx))
     try:

@@ -45,7 +45,7 @@ def test_non_utf8_bytes_and_a_huge_field_are_named(tmp_path):
 @settings(max_examples=150, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
-def test_mutated_logs_raise_only_a_value_error_naming_the_file(tmp_path, data):
+def test_mutated_logs_raise_only_a_value_error_naming_the_file(bounded_memory, tmp_path, data):
     raw = bytearray(good_log(tmp_path).read_bytes())
     for _ in range(data.draw(st.integers(1, 8))):
         kind = data.draw(st.sampled_from(["flip", "delete", "insert"]))
