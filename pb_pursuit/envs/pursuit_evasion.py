@@ -350,7 +350,11 @@ class PursuitEvasionEnv(ParallelEnv):
         if len(actions) != len(live):
             self._check_agents(actions, live)
         try:
-            stacked = np.array([actions[a] for a in live])  # their own dtype: complex or object is refused below
+            values = [actions[a] for a in live]
+            for a, value in zip(live, values):  # stacked with numbers, booleans or strings would pass as numbers
+                if type(value) is not np.ndarray or value.dtype.kind not in "fiu":
+                    self._checked_action(a, value)
+            stacked = np.array(values)  # their own dtype: complex or object is refused below
         except KeyError:
             raise ValueError(f"step needs an action for every live agent; missing "
                              f"{[a for a in live if a not in actions]}") from None
