@@ -42,6 +42,7 @@ def build_model(settings: PPOSettings, venv, seed: int, tensorboard_log: str | N
     common = {"n_steps": settings.n_steps, "batch_size": settings.batch_size, "n_epochs": settings.n_epochs,
               "learning_rate": learning_rate(settings), "ent_coef": settings.ent_coef,
               "clip_range": settings.clip_range, "gae_lambda": settings.gae_lambda, "gamma": settings.gamma,
+              "use_sde": settings.use_sde, "sde_sample_freq": settings.sde_sample_freq,
               "seed": seed, "device": settings.device, "verbose": 0, "tensorboard_log": tensorboard_log}
     if settings.recurrent:
         from sb3_contrib import RecurrentPPO

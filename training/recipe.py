@@ -25,7 +25,7 @@ import numbers
 from importlib import resources
 from pathlib import Path
 
-from pb_pursuit.common.checks import check_choice, check_count, check_keys, check_switch
+from pb_pursuit.common.checks import check_choice, check_count, check_keys, check_switch, is_count
 from pb_pursuit.common.vocabulary import ROLES
 from pb_pursuit.common.yaml_files import excerpt, read_yaml
 
@@ -92,6 +92,8 @@ class PPOSettings:
     net_arch: tuple = (512, 512)
     activation: str = "sigmoid"
     log_std_init: float = 0.0
+    use_sde: bool = False  # gSDE: exploration noise that is a function of the state, redrawn every sde_sample_freq
+    sde_sample_freq: int = -1  # steps (-1: once a rollout), so that a laggy drone feels it (Raffin et al. 2021)
     normalize: bool = True
     recurrent: bool = False
     lstm_hidden: int = 128
@@ -114,6 +116,10 @@ class PPOSettings:
             raise ValueError(f"{at}.net_arch must be a list of layer widths in [1, 4096], got {excerpt(self.net_arch)}")
         check_choice(f"{at}.activation", self.activation, ACTIVATIONS)
         _number(f"{at}.log_std_init", self.log_std_init, -5, 2)
+        check_switch(f"{at}.use_sde", self.use_sde)
+        if not (is_count(self.sde_sample_freq) and (self.sde_sample_freq == -1 or self.sde_sample_freq >= 1)):
+            raise ValueError(f"{at}.sde_sample_freq must be -1 (once a rollout) or an integer >= 1, got "
+                             f"{excerpt(self.sde_sample_freq)}")
         check_switch(f"{at}.normalize", self.normalize)
         check_switch(f"{at}.recurrent", self.recurrent)
         check_count(f"{at}.lstm_hidden", self.lstm_hidden, minimum=1, maximum=4096)

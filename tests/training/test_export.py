@@ -29,10 +29,10 @@ def runner_venv():
     venv.close()
 
 
-@pytest.mark.parametrize("activation", ["silu", "sigmoid", "tanh"])
-def test_export_gives_sb3s_deterministic_actions_on_raw_observations(tmp_path, runner_venv, activation):
+@pytest.mark.parametrize("activation, use_sde", [("silu", False), ("sigmoid", False), ("tanh", False), ("silu", True)])
+def test_export_gives_sb3s_deterministic_actions_on_raw_observations(tmp_path, runner_venv, activation, use_sde):
     recipe = load_recipe("smoke")
-    settings = dataclasses_replace(recipe.ppo, activation=activation, net_arch=(64, 64))
+    settings = dataclasses_replace(recipe.ppo, activation=activation, net_arch=(64, 64), use_sde=use_sde)
     venv = team_envs.normalized(runner_venv, recipe)
     rng = np.random.default_rng(1)
     width = venv.observation_space.shape[0]

@@ -33,6 +33,8 @@ def write(tmp_path, text, name="r.yaml"):
     ("name: x\nppo: {net_arch: [64, 0]}\n", "ppo.net_arch"),
     ("name: x\nppo: {learning_rate: .nan}\n", "ppo.learning_rate"),
     ("name: x\nppo: {normalize: 'yes'}\n", "ppo.normalize"),
+    ("name: x\nppo: {use_sde: 1}\n", "ppo.use_sde"),
+    ("name: x\nppo: {sde_sample_freq: 0}\n", "ppo.sde_sample_freq"),
     ("name: x\nschedule: {eta: 2}\n", "schedule.eta"),
     ("name: x\nschedule: {k_max: true}\n", "schedule.k_max"),
     ("name: x\nschedule: {kind: fixed}\n", "schedule.phases"),
