@@ -150,23 +150,27 @@ def _team_venv(recipe, phase: Phase, seed: int):
 def _learner(run, recipe, phase: Phase, venv, checkpoint: Path | None, seed: int):
     """The phase's learner and its (normalised) env: from the checkpoint, warm-started from the team's last
     phase (widened when the observation grew), or fresh."""
-    ppo.use_threads(recipe.ppo)
+    settings = recipe.ppo_for(phase.team)
+    ppo.use_threads(settings)
     if checkpoint is not None:
         venv = team_envs.normalized(venv, recipe, load_statistics(checkpoint / STATISTICS))
-        model = _load(recipe, checkpoint / MODEL, venv)
+        model = _load(settings, checkpoint / MODEL, venv)
         return model, venv
     if phase.warm_from is not None:
-        return warm_learner(recipe, run.root / phase.warm_from, venv, seed, str(run.root / "tensorboard"))
+        return warm_learner(recipe, run.root / phase.warm_from, venv, seed, str(run.root / "tensorboard"),
+                            team=phase.team)
     venv = team_envs.normalized(venv, recipe)
-    return ppo.build_model(recipe.ppo, venv, seed, tensorboard_log=str(run.root / "tensorboard")), venv
+    return ppo.build_model(settings, venv, seed, tensorboard_log=str(run.root / "tensorboard")), venv
 
 
-def warm_learner(recipe: Recipe, source: Path, venv, seed: int, tensorboard_log: str | None = None):
-    """A new learner for ``venv`` holding the policy and observation statistics saved in the phase folder
-    ``source``, its input layer widened (new inputs at zero weight) when ``venv``'s observations are wider;
-    returns (model, normalised venv)."""
+def warm_learner(recipe: Recipe, source: Path, venv, seed: int, tensorboard_log: str | None = None,
+                 team: str = "runner"):
+    """A new learner of ``team`` for ``venv`` holding the policy and observation statistics saved in the phase
+    folder ``source``, its input layer widened (new inputs at zero weight) when ``venv``'s observations are
+    wider; returns (model, normalised venv)."""
+    settings = recipe.ppo_for(team)
     statistics = load_statistics(source / STATISTICS)
-    previous = _load(recipe, source / MODEL, None)
+    previous = _load(settings, source / MODEL, None)
     old_width, new_width = previous.observation_space.shape[0], venv.observation_space.shape[0]
     index = None
     if old_width != new_width:
@@ -174,20 +178,20 @@ def warm_learner(recipe: Recipe, source: Path, venv, seed: int, tensorboard_log:
         if statistics is not None:
             statistics = ppo.widen_statistics(statistics, index, new_width)
     venv = team_envs.normalized(venv, recipe, statistics)
-    model = ppo.build_model(recipe.ppo, venv, seed, tensorboard_log=tensorboard_log)
+    model = ppo.build_model(settings, venv, seed, tensorboard_log=tensorboard_log)
     ppo.warm_start(model, previous.policy.state_dict(), index)
     return model, venv
 
 
-def _load(recipe: Recipe, path: Path, venv):
-    """An SB3 zip of this run; the schedule-dependent objects are rebuilt from the recipe, not unpickled."""
-    custom = {"learning_rate": ppo.learning_rate(recipe.ppo), "lr_schedule": ppo.learning_rate(recipe.ppo),
-              "clip_range": recipe.ppo.clip_range}
-    if recipe.ppo.recurrent:
+def _load(settings, path: Path, venv):
+    """An SB3 zip of this run; the schedule-dependent objects are rebuilt from its ``settings``, not unpickled."""
+    custom = {"learning_rate": ppo.learning_rate(settings), "lr_schedule": ppo.learning_rate(settings),
+              "clip_range": settings.clip_range}
+    if settings.recurrent:
         from sb3_contrib import RecurrentPPO as algorithm
     else:
         from stable_baselines3 import PPO as algorithm
-    return algorithm.load(path, env=venv, device=recipe.ppo.device, custom_objects=custom)
+    return algorithm.load(path, env=venv, device=settings.device, custom_objects=custom)
 
 
 def _save_learner(folder: Path, model, venv, contract: dict) -> None:

@@ -7,7 +7,8 @@ or path) and overrides it key by key, so that ``quick`` and ``smoke`` say only h
   among them), ``scenario``, ``randomization`` and ``latency`` (presets, dicts or YAML paths).
 - ``shaping``: potential-based shaping (`pb_pursuit.training.shaping`): ``runner`` and ``chaser``, the scales of
   Phi = -scale * distance (0: the paper's reward), and ``terminal``.
-- ``ppo``: stable-baselines3 PPO, one set for both teams (`PPOSettings`).
+- ``ppo``: stable-baselines3 PPO for both teams (`PPOSettings`); ``ppo_chaser`` overrides some of it for the
+  chaser phases (`Recipe.ppo_for`): the learner's keys, not those the envs share (``CHASER_SHARED``).
 - ``schedule``: Algorithm 1 (`ScheduleSettings`): kind, S0's budget, which team goes first, k_max, eta, the
   evaluation, checkpoints.
 - ``phase``: when one phase ends (`PhaseRule`).
@@ -210,6 +211,7 @@ class Recipe:
     ppo: PPOSettings = PPOSettings()
     schedule: ScheduleSettings = ScheduleSettings()
     phase: PhaseRule = PhaseRule()
+    ppo_chaser: tuple = ()  # (key, value) overrides of ppo for the chaser phases
     sweep: tuple = ()  # ("section.key", (values...)) or ()
     source: str = ""
 
@@ -218,10 +220,17 @@ class Recipe:
         """The env's keyword arguments (n_chasers included), randomisation and latency among them."""
         return dict(self.game)
 
+    def ppo_for(self, team: str) -> PPOSettings:
+        """The PPO settings of ``team``'s phases: ``ppo``, with ``ppo_chaser`` laid over it for the chasers."""
+        if team == "chaser" and self.ppo_chaser:
+            return dataclasses.replace(self.ppo, **dict(self.ppo_chaser))
+        return self.ppo
+
     def as_dict(self) -> dict:
         """The recipe as plain data (what the manifest records and `from_dict` reads back)."""
         data = dataclasses.asdict(self)
         data["game"] = dict(self.game)
+        data["ppo_chaser"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.ppo_chaser}
         data["schedule"]["opponents"] = dict(self.schedule.opponents)
         data["schedule"]["phases"] = [dict(p) for p in self.schedule.phases]
         data["ppo"]["net_arch"] = list(self.ppo.net_arch)
@@ -251,7 +260,9 @@ class Recipe:
 
 
 SECTIONS = {"shaping": ShapingSettings, "ppo": PPOSettings, "schedule": ScheduleSettings, "phase": PhaseRule}
-TOP_KEYS = ("name", "description", "seed", "extends", "game", "sweep") + tuple(SECTIONS)
+TOP_KEYS = ("name", "description", "seed", "extends", "game", "sweep", "ppo_chaser") + tuple(SECTIONS)
+# PPO keys both teams share: the envs' (how many, their discount and scaling) and the machine's
+CHASER_SHARED = ("n_envs", "gamma", "normalize", "device", "torch_threads")
 
 
 def load_recipe(spec) -> Recipe:
@@ -315,9 +326,15 @@ def from_dict(data: dict, source: str = "") -> Recipe:
     if not isinstance(game, dict):
         raise ValueError(f"game must be a mapping, got {excerpt(game)}")
     _check_game(game)
+    chaser = dict(check_keys("ppo_chaser", data.get("ppo_chaser") or {},
+                             [f.name for f in dataclasses.fields(PPOSettings) if f.name not in CHASER_SHARED],
+                             "ppo_chaser."))
+    if "net_arch" in chaser and isinstance(chaser["net_arch"], list):
+        chaser["net_arch"] = tuple(chaser["net_arch"])
+    dataclasses.replace(sections["ppo"], **chaser).check("ppo_chaser")
     recipe = Recipe(name=data["name"], description=data.get("description", ""), seed=seed,
                     game=tuple(sorted(game.items())), sweep=_sweep(data.get("sweep") or {}), source=source,
-                    **sections)
+                    ppo_chaser=tuple(sorted(chaser.items())), **sections)
     recipe.variants()  # every run of a sweep is checked now, not when its turn comes
     return recipe
 

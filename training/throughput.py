@@ -39,10 +39,11 @@ def raw_rate(recipe: Recipe, team: str, steps: int, seed: int = 0) -> float:
 def learning_rate_steps(recipe: Recipe, team: str, rollouts: int, seed: int = 0) -> float:
     """Agent steps per second of PPO learning (rollouts and updates) in the same env, over ``rollouts``."""
     venv = team_envs.normalized(_venv(recipe, team, seed), recipe)
+    settings = recipe.ppo_for(team)
     try:
-        model = ppo.build_model(recipe.ppo, venv, seed)
-        model.learn(venv.num_envs * recipe.ppo.n_steps)  # the first rollout also builds and warms everything
-        steps = rollouts * venv.num_envs * recipe.ppo.n_steps
+        model = ppo.build_model(settings, venv, seed)
+        model.learn(venv.num_envs * settings.n_steps)  # the first rollout also builds and warms everything
+        steps = rollouts * venv.num_envs * settings.n_steps
         start = time.perf_counter()
         model.learn(steps, reset_num_timesteps=False)
         return steps / (time.perf_counter() - start)
@@ -55,7 +56,7 @@ def training_throughput(recipe: Recipe, team: str = "runner", rollouts: int = 2,
     total = rollouts * recipe.ppo.rollout
     raw = raw_rate(recipe, team, total, seed)
     learning = learning_rate_steps(recipe, team, rollouts, seed)
-    return {"team": team, "n_envs": recipe.ppo.n_envs, "net_arch": list(recipe.ppo.net_arch),
+    return {"team": team, "n_envs": recipe.ppo.n_envs, "net_arch": list(recipe.ppo_for(team).net_arch),
             "raw_env_steps_per_s": round(raw), "training_steps_per_s": round(learning),
             "training_vs_raw": round(learning / raw, 3)}
 

@@ -86,11 +86,12 @@ def test_input_index_with_history_moves_every_frame():
         ppo.input_index(7, 12, history=2, keep=3)
 
 
-def test_a_recurrent_export_carries_the_lstm_state_like_recurrent_ppo(tmp_path):
+@pytest.mark.parametrize("use_sde", [False, True])
+def test_a_recurrent_export_carries_the_lstm_state_like_recurrent_ppo(tmp_path, use_sde):
     from pb_pursuit.policies.recurrent import RecurrentOnnxPolicy
 
     recipe = load_recipe("smoke")
-    settings = dataclasses_replace(recipe.ppo, recurrent=True, lstm_hidden=32, net_arch=(32, 32))
+    settings = dataclasses_replace(recipe.ppo, recurrent=True, lstm_hidden=32, net_arch=(32, 32), use_sde=use_sde)
     venv = team_envs.normalized(DummyVecEnv([lambda: gym.make("pb_pursuit/Runner-v0", history=3)]), recipe)
     try:
         rng = np.random.default_rng(4)

@@ -1,7 +1,7 @@
 """Recipes: every shipped one loads; a bad key or value is refused with the file and the key named."""
 import pytest
 
-from pb_pursuit.training.recipe import load_recipe, recipe_names
+from pb_pursuit.training.recipe import from_dict, load_recipe, recipe_names
 
 SHIPPED = ("paper", "quick", "smoke")
 
@@ -68,3 +68,15 @@ def test_extends_merges_sections_and_refuses_a_circle(tmp_path):
 def test_a_recipe_is_a_yaml_file_or_a_shipped_name():
     with pytest.raises(ValueError, match="paper"):
         load_recipe("papr")
+
+
+def test_the_chaser_phases_may_learn_with_settings_of_their_own(tmp_path):
+    path = write(tmp_path, "extends: smoke\nname: x\nppo_chaser: {use_sde: true, net_arch: [32, 32]}\n")
+    recipe = load_recipe(path)
+    assert recipe.ppo_for("chaser").use_sde and recipe.ppo_for("chaser").net_arch == (32, 32)
+    assert not recipe.ppo_for("runner").use_sde and recipe.ppo_for("runner") == recipe.ppo
+    assert from_dict(recipe.as_dict()).ppo_for("chaser") == recipe.ppo_for("chaser")  # what the manifest records
+    for text, named in (("ppo_chaser: {gamma: 0.9}\n", "ppo_chaser.gamma"),
+                        ("ppo_chaser: {n_epochs: 0}\n", "ppo_chaser.n_epochs")):
+        with pytest.raises(ValueError, match=named.replace(".", r"\.")):
+            load_recipe(write(tmp_path, "extends: smoke\nname: x\n" + text))

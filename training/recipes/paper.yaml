@@ -38,6 +38,9 @@ ppo:
   activation: silu          # the paper's text says sigmoid; its released models use swish (silu)
   log_std_init: -1.0        # SB3's default 0 (std 1 at vmax) crashes the runner into walls before it learns
   normalize: true
+ppo_chaser:                 # the chasers' learner (the runner's is above)
+  use_sde: true             # gSDE: with independent noise every step, the laggy drones hardly feel it and
+  sde_sample_freq: -1       # the chasers kept hovering (no capture in 500 test episodes after 880k steps)
 schedule:
   kind: ams
   cold_start_steps: 1500000
