@@ -284,19 +284,25 @@ def probe_run(session, feeds: dict, what: str) -> list:
         raise ValueError(f"{what} fails on a probe input: {excerpt(str(exc))}") from None
 
 
+def requested_contract(path, model, role: str, n_chasers: int, act_dim: int) -> dict:
+    """The contract in the metadata of the ONNX ``model`` read from ``path``; ValueError naming the file when it
+    has none, or when it is not a policy for the ``role``, ``n_chasers`` and ``act_dim`` asked for."""
+    try:
+        contract = read_metadata(model)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    if contract is None:
+        raise ValueError(f"{path} carries no pb_pursuit metadata (keys {list(METADATA_KEYS)}): write them "
+                         f"with pb_pursuit.policies.files.export_metadata before saving")
+    _check_request(str(path), contract, role, n_chasers, act_dim)
+    return contract
+
+
 class OnnxPolicy(FilePolicy):
     """An ONNX export of this project (contract in its metadata, see the module docstring), run by onnxruntime."""
 
     def __init__(self, path, model, role: str, n_chasers: int, act_dim: int, intra_op_threads: int = 1):
-        try:
-            contract = read_metadata(model)
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
-        if contract is None:
-            raise ValueError(f"{path} carries no pb_pursuit metadata (keys {list(METADATA_KEYS)}): write them "
-                             f"with pb_pursuit.policies.files.export_metadata before saving")
-        _check_request(str(path), contract, role, n_chasers, act_dim)
-        super().__init__(Path(path), contract)
+        super().__init__(Path(path), requested_contract(path, model, role, n_chasers, act_dim))
         self.session = onnx_session(model.SerializeToString(), intra_op_threads, str(path))
         inputs = [i.name for i in self.session.get_inputs()]
         if len(inputs) != 1:

@@ -25,13 +25,12 @@ import numpy as np
 from pb_pursuit.policies.files import (
     METADATA_PREFIX,
     FilePolicy,
-    _check_request,
     _normalizer,
     _sb3_widths,
     check_contract,
     export_metadata,
     onnx_session,
-    read_metadata,
+    requested_contract,
     save_onnx,
 )
 
@@ -96,14 +95,7 @@ class RecurrentOnnxPolicy(FilePolicy):
     """A recurrent ONNX export of this project: `step` carries the LSTM state; `initial_state` starts one."""
 
     def __init__(self, path, model, role: str, n_chasers: int, act_dim: int, intra_op_threads: int = 1):
-        try:
-            contract = read_metadata(model)
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
-        if contract is None:
-            raise ValueError(f"{path} carries no pb_pursuit metadata")
-        _check_request(str(path), contract, role, n_chasers, act_dim)
-        super().__init__(Path(path), contract)
+        super().__init__(Path(path), requested_contract(path, model, role, n_chasers, act_dim))
         self.state_size = recurrent_size(model)
         self.session = onnx_session(model.SerializeToString(), intra_op_threads, str(path))
         names = tuple(i.name for i in self.session.get_inputs())
