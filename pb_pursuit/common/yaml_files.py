@@ -9,6 +9,8 @@ from pathlib import Path
 
 import yaml
 
+from pb_pursuit.common.text_files import read_text
+
 _excerpt = reprlib.Repr()
 _excerpt.maxstring, _excerpt.maxother, _excerpt.maxlist, _excerpt.maxdict = 60, 60, 6, 6
 
@@ -41,12 +43,7 @@ def read_yaml(path: str | Path, what: str):
     """The document in the YAML file ``path`` (``what`` names it in errors); ValueError for a missing, empty,
     undecodable or malformed file, naming the file and, where it can, the line."""
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{what} file {path} does not exist")
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{what} file {path} is not UTF-8 text (byte {exc.start})") from None
+    text = read_text(path, f"{what} file")
     try:
         data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a safe loader, stricter still)
     except yaml.MarkedYAMLError as exc:

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from pb_pursuit.common.atomic_write import atomic_path
+from pb_pursuit.common.text_files import read_text
 from pb_pursuit.eval.results import wilson_interval
 
 MAX_FILE_BYTES = 64 * 2**20  # a results file is a few kB a flight day: anything larger is not one
@@ -56,14 +57,7 @@ def read_episodes(paths) -> list[dict]:
 
 def _summaries(path: Path):
     """(line number or 0, parsed JSON) of each summary in the file."""
-    if not path.is_file():
-        raise FileNotFoundError(f"no results file {path}")
-    if path.stat().st_size > MAX_FILE_BYTES:
-        raise ValueError(f"{path} is larger than {MAX_FILE_BYTES // 2**20} MiB: not a results file")
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    text = read_text(path, "results file", MAX_FILE_BYTES)
     try:
         if path.suffix == ".jsonl":
             return [(k, json.loads(line)) for k, line in enumerate(text.splitlines(), start=1) if line.strip()]
