@@ -54,7 +54,8 @@ from pb_pursuit.sim2real.tello_link import TelloError
 log = logging.getLogger(__name__)
 ROLES_IN_ORDER = ("runner", "chaser_0", "chaser_1")
 FLIGHT_HOMES = ((1.0, 1.3), (0.0, 2.5), (0.0, 0.1))  # the twin's default parking spots [m], near the starts
-HOME_HEIGHT = 1.0  # m: where the drones gather over their homes before landing
+HOME_HEIGHT = 1.0  # m: the lowest layer of the flights to the starts and home
+LAYER_SPACING = 0.5  # m between the layers: drone k crosses the room at HOME_HEIGHT + k * LAYER_SPACING
 
 
 class FlightAbort(RuntimeError):
@@ -222,7 +223,7 @@ class FlightDay:
             try:
                 self._preflight()
                 self._together("takeoff")
-                self._fly_to(starts, writer)
+                self._fly_layered(starts, writer)
                 row.update(self._play(spawn.target, writer))
                 self._go_home(writer)
             except (FlightAbort, TelloError) as exc:
@@ -272,9 +273,21 @@ class FlightDay:
         if not self.homes:
             return
         try:
-            self._fly_to(np.array([[x, y, HOME_HEIGHT] for x, y in self.homes]), writer, tolerance=0.25)
+            self._fly_layered(np.array([[x, y, HOME_HEIGHT] for x, y in self.homes]), writer, tolerance=0.25,
+                              land_from_layers=True)
         except FlightAbort as exc:
             log.warning("not all drones got home (%s): landing where they are", exc)
+
+    def _fly_layered(self, targets, writer, tolerance: float | None = None, land_from_layers: bool = False):
+        """Every drone to ``targets`` without crossing another's path: up or down to its own layer where it is,
+        across the room in that layer, then (unless it lands from there) to its target's height. Flown straight,
+        drones going home after a capture met on the way and one landed on another."""
+        pos = self._measure()[0]
+        layers = HOME_HEIGHT + LAYER_SPACING * np.arange(len(targets))
+        self._fly_to(np.column_stack([pos[:, :2], layers]), writer, tolerance)
+        self._fly_to(np.column_stack([targets[:, :2], layers]), writer, tolerance)
+        if not land_from_layers:
+            self._fly_to(targets, writer, tolerance)
 
     def _fly_to(self, starts, writer, tolerance: float | None = None) -> None:
         """Every drone to its start with a proportional approach at most ``approach_speed``, heading kept."""
@@ -323,7 +336,10 @@ class FlightDay:
             for k, role in enumerate(self.config.roles):
                 action = actions.get(role)
                 if action is None or not seen[k]:
-                    sticks.append(self.links[role].send_velocity(0.0, 0.0, 0.0, 0.0))
+                    # out of the game: hover, or fly back inside the geofence (stopping alone, it drifts on)
+                    back = np.clip(1.5 * (np.clip(pos[k], lo, hi) - pos[k]), -self.config.approach_speed,
+                                   self.config.approach_speed) if seen[k] else np.zeros(3)
+                    sticks.append(self.links[role].send_velocity(*world_to_body(back, yaws[k]), 0.0))
                     continue
                 action = np.asarray(action, dtype=float)
                 if not np.all(np.isfinite(action)):
@@ -341,7 +357,7 @@ class FlightDay:
             for k, role in outside:
                 if referee.active[k]:
                     referee.active[k] = False
-                    log.warning("%s left the geofence: it hovers out of the game", role)
+                    log.warning("%s left the geofence: out of the game, it flies back inside and hovers", role)
             outcome = referee.judge([], pos, step).outcome
             if outcome is not None:
                 return self._ended(outcome, step, closest, "")

@@ -20,8 +20,8 @@ leaves them. A body the system does not report, or last reported more than ``sta
 from __future__ import annotations
 
 import dataclasses
-import select
 import socket
+import threading
 import time
 
 import numpy as np
@@ -91,10 +91,11 @@ class _TwinSource:
 
 
 class _StreamSource:
-    """The latest frame a twin streamed to ``host:port`` (waiting up to ``wait_s`` for one); datagrams that are
-    not frames are counted in ``errors`` and skipped. A pose's time is the sender's, on this clock: the
-    smallest arrival-minus-sent gap seen so far is taken as the clocks' offset, so that a frame that waited in
-    the socket's buffer is as old as it is, not as fresh as the moment it was read."""
+    """The frames a twin streams to ``host:port``, read as they come by a thread of their own (a socket left
+    unread while the drones land would fill and then drop the newest frames); `frame` returns the newest,
+    waiting up to ``wait_s`` for one newer than the last it returned. Datagrams that are not frames are counted
+    in ``errors``. A pose's time is the sender's, on this clock: the smallest arrival-minus-sent gap seen is
+    taken as the clocks' offset, so that a frame is as old as it is."""
 
     live = True
 
@@ -109,30 +110,46 @@ class _StreamSource:
         except OSError as exc:
             self.socket.close()
             raise OSError(f"cannot listen for the pose stream on {self.address[0]}:{self.address[1]}: {exc}") from exc
-        self.socket.setblocking(False)
+        self.socket.settimeout(0.2)
+        self._newest, self._received, self._returned = None, 0, 0
+        self._arrived = threading.Condition()
+        self._running = True
+        self._reader = threading.Thread(target=self._read, name="mocap-stream", daemon=True)
+        self._reader.start()
 
-    def frame(self) -> dict:
-        latest = None
-        ready, _, _ = select.select([self.socket], [], [], self.wait_s)
-        while ready:  # every datagram waiting: the newest frame counts
+    def _read(self) -> None:
+        while self._running:
             try:
                 data = self.socket.recv(MAX_FRAME_BYTES + 1)
-            except BlockingIOError:
-                break
+            except TimeoutError:
+                continue
+            except OSError:  # closed
+                return
             frame = parse_poses(data)
             if frame is None:
                 self.errors += 1
                 continue
             self.offset = min(self.offset, time.monotonic() - frame[0])
-            if latest is None or frame[0] > latest[0]:
-                latest = frame
-        if latest is None:
-            return {}
-        t = latest[0] + self.offset
-        return {name: (np.array(p, dtype=float), np.array(q, dtype=float), t) for name, (p, q) in latest[1].items()}
+            with self._arrived:
+                if self._newest is None or frame[0] > self._newest[0]:
+                    self._newest = frame
+                    self._received += 1
+                    self._arrived.notify_all()
+
+    def frame(self) -> dict:
+        with self._arrived:
+            self._arrived.wait_for(lambda: self._received > self._returned, timeout=self.wait_s)
+            if self._newest is None:
+                return {}
+            self._returned = self._received
+            sent, poses = self._newest
+        t = sent + self.offset
+        return {name: (np.array(p, dtype=float), np.array(q, dtype=float), t) for name, (p, q) in poses.items()}
 
     def close(self) -> None:
+        self._running = False
         self.socket.close()
+        self._reader.join(timeout=1.0)
 
 
 class _ReplaySource:

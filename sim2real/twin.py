@@ -16,7 +16,10 @@ of the last client that sent ``command``. Sticks become body velocities through
 flown by the Simulator's Tello-like onboard controller, in real time. ``takeoff`` climbs to 0.8 m and answers
 once there ("error" if it cannot within 6 s); ``land`` descends and answers on the floor; a landed drone, or
 one whose motors were stopped, is held on the floor. Like a Tello, a flying drone that hears nothing for
-``auto_land_s`` (15 s) lands itself.
+``auto_land_s`` (15 s) lands itself. A drone that came down on its side (a capture is a collision) refuses to
+take off, as a Tello does, unless every drone is down: then the twin sets it upright where it lies (a little
+away from a wall it lies against), as the lab would between two flights, so that a flight day of many episodes
+goes on.
 Faults for tests: ``loss`` (the fraction of datagrams dropped each way, seeded) and `silence` (a drone's radio
 dies: it neither hears nor answers).
 
@@ -44,6 +47,8 @@ from pb_pursuit.sim2real import pose_stream, protocol
 log = logging.getLogger(__name__)
 TAKEOFF_HEIGHT = 0.8  # m, the SDK's takeoff height
 TAKEOFF_LIMIT_S = 6.0  # a takeoff that has not reached its height by then answers "error"
+TIPPED_DEG = 45.0  # a landed drone tilted more than this lies on its side
+UPRIGHT_MARGIN = 0.3  # m from the walls where a drone found against one is set down
 CLIMB_SPEED, SINK_SPEED = 0.6, 0.4  # m/s
 REST_HEIGHT = 0.1  # m: a parked drone's centre (its collider clear of the floor at reset)
 STATE_HZ = 10.0
@@ -212,6 +217,8 @@ class TelloTwin:
             if command == "command":
                 drone.client = address
             elif command == "takeoff":
+                if drone.mode == "landed":
+                    self._right_tipped()
                 if drone.mode in ("landed", "landing"):
                     drone.mode, drone.pending, drone.climbing = "taking_off", address, 0.0
                     return  # "ok" once at the takeoff height
@@ -234,6 +241,24 @@ class TelloTwin:
                 self._reply(drone, address, "error")
                 return
         self._reply(drone, address, "ok")
+
+    def _right_tipped(self) -> None:
+        """Set every drone lying on its side upright where it lies, when all of them are down (under the lock)."""
+        state = self.sim.state
+        tipped = np.degrees(np.abs(state.rpy[:, :2])).max(axis=1) > TIPPED_DEG
+        if not tipped.any() or any(d.mode != "landed" for d in self.drones):
+            return
+        low, high = self.sim.arena.bounds()[:, :2] + np.array([[UPRIGHT_MARGIN], [-UPRIGHT_MARGIN]])
+        positions = np.column_stack([np.clip(state.pos[:, :2], low, high), np.full(self.n, REST_HEIGHT)])
+        names = [d.ip for d, t in zip(self.drones, tipped) if t]
+        try:
+            self.sim.reset(positions, yaws=state.rpy[:, 2])
+        except ValueError as exc:  # against a wall, say: it stays where it is and refuses to take off
+            log.warning("twin: %s lies on its side and cannot be set upright there: %s", names, exc)
+            return
+        log.warning("twin: %s lay on its side; set upright where it landed, as the lab would between flights", names)
+        for drone, position in zip(self.drones, positions):
+            drone.start = position.copy()
 
     def _answer(self, drone: _Drone, query: str) -> str:
         k = self.drones.index(drone)

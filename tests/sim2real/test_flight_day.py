@@ -60,6 +60,8 @@ def test_fly_twin_runs_a_flight_day_end_to_end(config_file, tmp_path, capsys):
         assert played and len(played[-1]["runner_obs"].split()) == 9
         assert len(played[-1]["chaser_1_action"].split()) == 4
         assert max(float(t["runner_z"]) for t in ticks) > 0.7  # it flew
+        # to the starts and home each in a layer of its own, 0.5 m apart: no two paths cross
+        assert max(float(t["chaser_1_z"]) for t in ticks) > 1.8 > max(float(t["chaser_0_z"]) for t in ticks) > 1.3
     results = (tmp_path / "logs" / "results.jsonl").read_text().splitlines()
     assert json.loads(results[-1])["per_episode"] == result["per_episode"]
     report = tmp_path / "report.json"  # the flight day's table, as the paper's real-flight table

@@ -181,3 +181,32 @@ def test_velocity_nan_sends_nothing(state_port):
             time.sleep(0.1)
             assert twin.drones[0].commands["rc"] == before
             assert np.isfinite(twin.poses()[twin.addresses[0]][0]).all()
+
+
+
+def tilt_of(twin, k) -> float:
+    import pybullet as p
+
+    _, quaternion = p.getBasePositionAndOrientation(twin.sim.drone_ids[k], physicsClientId=twin.sim.client)
+    return float(np.degrees(np.abs(p.getEulerFromQuaternion(quaternion)[:2])).max())
+
+
+def test_a_drone_on_its_side_is_set_upright_only_when_every_drone_is_down():
+    import pybullet as p
+
+    twin = TelloTwin(n_drones=2, positions=[[2.3, 0.0], [0.0, 0.5]])  # not started: the physics stands still
+    try:
+        body, client = twin.sim.drone_ids[0], twin.sim.client
+        p.resetBasePositionAndOrientation(body, (2.45, 0.0, 0.05), p.getQuaternionFromEuler((1.57, 0.0, 0.3)),
+                                          physicsClientId=client)  # on its side, against the wall at x = 2.5
+        twin.sim.step(np.zeros((2, 4)))  # one control step: the twin's state sees it
+        twin.drones[1].mode = "flying"
+        twin._right_tipped()  # a drone in the air: the fallen one lies where it is (and will refuse to take off)
+        assert tilt_of(twin, 0) > 80
+        twin.drones[1].mode = "landed"
+        twin._right_tipped()  # every drone down: upright, a little away from the wall
+        state = twin.sim.state
+        assert tilt_of(twin, 0) < 1 and state.pos[0, 0] == pytest.approx(2.5 - 0.3, abs=0.01)
+        assert state.pos[1, :2] == pytest.approx([0.0, 0.5])  # the other stays where it is
+    finally:
+        twin.close()
