@@ -2,7 +2,7 @@
 #
 #                     paper (18 Unity arenas)        here
 #   S0 cold start     not stated                     1.5M steps
-#   phase stop test   after 1M episodes, l_sw 1000   after 6000 episodes, window 1000 episodes
+#   phase stop test   after 1M episodes, l_sw 1000   after 12,000 episodes, window 1000 episodes
 #   phase budget      not stated                     3M steps
 #   ws, eta, k_max    500, 0.1, 10                   500, 0.1, 10
 #
@@ -52,6 +52,6 @@ schedule:
   checkpoint_steps: 100000
 phase:
   max_steps: 3000000
-  min_episodes: 6000        # 2000 ended the first chaser phase at 819k steps, its chasers still hovering
+  min_episodes: 12000       # 2000 and 6000 ended chaser phases at 819k and 881k steps, the chasers still hovering
   window: 1000
   min_delta: 50.0
