@@ -304,14 +304,15 @@ class TelloTwin:
                     commands[k] = self._command(drone, pos[k], time.monotonic())
                 self.sim.step(commands)
                 self._pose_time = time.monotonic()
-                state = self.sim.state
-                if self._pose_socket is not None:
+                sock, frame = self._pose_socket, None
+                if sock is not None:
+                    state = self.sim.state
                     frame = pose_stream.format_poses(self._pose_time, self.bodies, state.pos, state.quat)
-            if self._pose_socket is not None:
+            if frame is not None:  # sent outside the lock
                 try:
-                    self._pose_socket.sendto(frame, self._pose_target)
+                    sock.sendto(frame, self._pose_target)
                 except OSError:
-                    pass  # nobody listening yet
+                    pass  # nobody listening yet, or closing
 
     def _command(self, drone: _Drone, pos, now: float) -> np.ndarray:
         """This tick's body velocity command of one drone, and its mode's progress (replies on arrival)."""
