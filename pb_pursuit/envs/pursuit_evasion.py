@@ -33,7 +33,7 @@ Every step, each agent still in the game: -w1 / T_max. Runner: +C1 on reaching t
 when the team captures the runner or drives it into a wall, -C2 when it crashes (wall, floor, ceiling, target
 or a teammate: it then leaves the game), -C2 each time it comes closer than d_eps to a teammate
 (``too_close="per_approach"``, the default; ``"per_step"``: on every step it is that close, as the paper's
-Heaviside term reads, under which the chasers learn to keep apart and not to capture). With
+Heaviside term reads, which makes a chaser's crash cost up to -10^6 for crashing not to pay). With
 ``crash_cost="remaining"`` (the default) a crash also costs what staying in could still have cost (the
 remaining step penalties, and per step the most too-close penalties left), the runner's timeout term is held
 at >= -C2 and the chasers pay

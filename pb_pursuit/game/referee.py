@@ -13,9 +13,8 @@ drones would cost more. Decisions the paper leaves open, taken here and tested i
   approach (again only after the chaser has been at least d_eps away); ``"per_step"`` pays it on every step a
   chaser is within d_eps of a teammate, as the paper's reward equation reads. Per step, one step near a
   teammate costs as much as a capture earns, and a crash must then be charged every penalty the remaining steps
-  could bring (below) for it not to pay: returns near -10^6 that drown the capture signal. Trained so
-  (the paper recipe's first chaser phase), the chasers learned to keep apart and captured no runner in 500
-  test episodes, where PID chasers capture a third; docs/training.md has the measurements.
+  could bring (below) for it not to pay: the first chaser phase trained so began with returns near -10^6,
+  which swamp a capture's +C1 (docs/training.md has the measurements).
 - The runner's end-of-episode term C1 (1 - |p_rg,T| / |p_rg,0|) is paid at the timeout.
 - Crashing must not pay (``crash_cost="remaining"``, the default). Taken literally (``crash_cost="paper"``),
   an agent that leaves the game stops paying the existential -w1/T_max, so crashing at step t returns
