@@ -129,7 +129,9 @@ def _mapping(name: str, value) -> dict:
     """A section of the file: a mapping, or nothing (null) for its defaults."""
     if value is None:
         return {}
-    return check_keys(name, value, value.keys() if isinstance(value, dict) else ())
+    if not isinstance(value, dict):
+        raise ValueError(f"{name} must be a mapping, got {type(value).__name__}")
+    return value
 
 
 def yaw_of(quaternion) -> float:
@@ -289,6 +291,10 @@ class FlightDay:
         if not land_from_layers:
             self._fly_to(targets, writer, tolerance)
 
+    def _toward(self, error) -> np.ndarray:
+        """The world velocity that closes a position ``error`` [m]: proportional, at most ``approach_speed``."""
+        return np.clip(1.5 * error, -self.config.approach_speed, self.config.approach_speed)
+
     def _fly_to(self, starts, writer, tolerance: float | None = None) -> None:
         """Every drone to its start with a proportional approach at most ``approach_speed``, heading kept."""
         tolerance = self.config.start_tolerance if tolerance is None else tolerance
@@ -305,7 +311,7 @@ class FlightDay:
                 raise FlightAbort(f"the drones did not reach their starts in {self.config.start_timeout_s} s")
             sticks = []
             for k, role in enumerate(self.config.roles):
-                command = np.clip(1.5 * error[k], -self.config.approach_speed, self.config.approach_speed)
+                command = self._toward(error[k])
                 body = world_to_body(command, yaws[k]) if seen[k] else (0.0, 0.0, 0.0)
                 sticks.append(self.links[role].send_velocity(*body, 0.0))
             writer.tick(pos, yaws, sticks, arrived, {})
@@ -337,8 +343,7 @@ class FlightDay:
                 action = actions.get(role)
                 if action is None or not seen[k]:
                     # out of the game: hover, or fly back inside the geofence (stopping alone, it drifts on)
-                    back = np.clip(1.5 * (np.clip(pos[k], lo, hi) - pos[k]), -self.config.approach_speed,
-                                   self.config.approach_speed) if seen[k] else np.zeros(3)
+                    back = self._toward(np.clip(pos[k], lo, hi) - pos[k]) if seen[k] else np.zeros(3)
                     sticks.append(self.links[role].send_velocity(*world_to_body(back, yaws[k]), 0.0))
                     continue
                 action = np.asarray(action, dtype=float)

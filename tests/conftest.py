@@ -60,3 +60,27 @@ def bounded_memory():
     yield
     grown = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
     assert grown < 300, f"the peak memory grew by {grown:.0f} MiB"
+
+
+@pytest.fixture
+def mutate_bytes():
+    """``mutate(data, raw, edits, span)``: ``raw`` with 1 to ``edits`` edits drawn by hypothesis's ``data``, each a
+    byte replaced, a run of up to ``span`` bytes deleted or one of up to ``span // 2`` inserted; never empty."""
+    from hypothesis import strategies as st
+
+    def mutate(data, raw: bytes, edits: int, span: int) -> bytes:
+        raw = bytearray(raw)
+        for _ in range(data.draw(st.integers(1, edits))):
+            at = data.draw(st.integers(0, len(raw) - 1))
+            kind = data.draw(st.sampled_from(["flip", "delete", "insert"]))
+            if kind == "flip":
+                raw[at] = data.draw(st.integers(0, 255))
+            elif kind == "delete":
+                del raw[at:at + data.draw(st.integers(1, span))]
+            else:
+                raw[at:at] = data.draw(st.binary(min_size=1, max_size=span // 2))
+            if not raw:
+                raw = bytearray(b"x")
+        return bytes(raw)
+
+    return mutate

@@ -351,19 +351,14 @@ class PursuitEvasionEnv(ParallelEnv):
             self._check_agents(actions, live)
         try:
             values = [actions[a] for a in live]
-            for a, value in zip(live, values):  # stacked with numbers, booleans or strings would pass as numbers
-                if type(value) is not np.ndarray or value.dtype.kind not in "fiu":
-                    self._checked_action(a, value)
-            stacked = np.array(values)  # their own dtype: complex or object is refused below
         except KeyError:
             raise ValueError(f"step needs an action for every live agent; missing "
                              f"{[a for a in live if a not in actions]}") from None
-        except (TypeError, ValueError):
-            stacked = None
-        if stacked is None or stacked.dtype.kind not in "fiu" or stacked.shape != (len(live), self.config.action_dim):
-            for a in live:  # some action is malformed: name it
-                self._checked_action(a, actions[a])
-            stacked = np.array([actions[a] for a in live], dtype=float)  # each is fine: mixed kinds, say
+        shape = (self.config.action_dim,)
+        for a, value in zip(live, values):  # each checked on its own: stacked, a boolean would pass for a number
+            if type(value) is not np.ndarray or value.dtype.kind not in "fiu" or value.shape != shape:
+                self._checked_action(a, value)  # names the malformed one
+        stacked = np.array(values, dtype=float)
         finite = _clip_and_scale(stacked, self._scale, self._live_rows, self._cmd_actions)
         if not finite:
             bad = [a for a, row in zip(live, stacked) if not np.isfinite(row).all()]

@@ -32,21 +32,13 @@ def calibration_text(tmp_path_factory) -> str:
     return path.read_text()
 
 
-def read_randomization(path):
-    return Randomization.from_spec(path)
-
-
-def read_latency(path):
-    return Latency.from_spec(path)
-
-
 def read_calibration_twice(path):  # the two ways a calibration reaches the simulator
     Latency.from_spec({"preset": "tello", "calibration": str(path)})
     return TelloParams.from_calibration(path)
 
 
-READERS = {"randomization": read_randomization, "latency": read_latency, "calibration": read_calibration_twice,
-           "recipe": load_recipe, "flight-day": load_flight_day}
+READERS = {"randomization": Randomization.from_spec, "latency": Latency.from_spec,
+           "calibration": read_calibration_twice, "recipe": load_recipe, "flight-day": load_flight_day}
 
 
 @pytest.fixture(scope="module")

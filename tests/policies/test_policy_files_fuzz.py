@@ -25,28 +25,12 @@ def good_onnx(tmp_path_factory):
     return save_onnx(model, tmp_path_factory.mktemp("onnx") / "good.onnx").read_bytes()
 
 
-def mutate(data, raw: bytes) -> bytes:
-    raw = bytearray(raw)
-    for _ in range(data.draw(st.integers(1, 6))):
-        at = data.draw(st.integers(0, len(raw) - 1))
-        kind = data.draw(st.sampled_from(["flip", "delete", "insert"]))
-        if kind == "flip":
-            raw[at] = data.draw(st.integers(0, 255))
-        elif kind == "delete":
-            del raw[at:at + data.draw(st.integers(1, 16))]
-        else:
-            raw[at:at] = data.draw(st.binary(min_size=1, max_size=8))
-        if not raw:
-            raw = bytearray(b"\x00")
-    return bytes(raw)
-
-
 @settings(max_examples=150, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
-def test_a_mutated_onnx_file_is_refused_or_still_works(bounded_memory, tmp_path, good_onnx, data):
+def test_a_mutated_onnx_file_is_refused_or_still_works(bounded_memory, mutate_bytes, tmp_path, good_onnx, data):
     path = tmp_path / "mutated.onnx"
-    path.write_bytes(mutate(data, good_onnx))
+    path.write_bytes(mutate_bytes(data, good_onnx, edits=6, span=16))
     try:
         policy = policies.load(path, role="runner")
     except ValueError as exc:

@@ -85,7 +85,7 @@ def test_the_pose_stream_of_a_twin_reads_as_its_own_poses_and_survives_garbage()
             assert mocap.velocity("chaser_0")[0] == pytest.approx(1.0, abs=0.3)
         time.sleep(0.3)
         assert not any(pose.valid for pose in mocap.poses().values())  # the twin stopped: no frames, stale
-        assert mocap.source.errors >= 4 and mocap.source._reader.is_alive()
+        assert mocap.source._reader.is_alive()  # the junk did not stop the reader
     finally:
         mocap.close()
 

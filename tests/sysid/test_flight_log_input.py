@@ -45,21 +45,9 @@ def test_non_utf8_bytes_and_a_huge_field_are_named(tmp_path):
 @settings(max_examples=150, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
-def test_mutated_logs_raise_only_a_value_error_naming_the_file(bounded_memory, tmp_path, data):
-    raw = bytearray(good_log(tmp_path).read_bytes())
-    for _ in range(data.draw(st.integers(1, 8))):
-        kind = data.draw(st.sampled_from(["flip", "delete", "insert"]))
-        at = data.draw(st.integers(0, len(raw) - 1))
-        if kind == "flip":
-            raw[at] = data.draw(st.integers(0, 255))
-        elif kind == "delete":
-            del raw[at:at + data.draw(st.integers(1, 40))]
-        else:
-            raw[at:at] = data.draw(st.binary(min_size=1, max_size=20))
-        if not raw:
-            raw = bytearray(b"x")
+def test_mutated_logs_raise_only_a_value_error_naming_the_file(bounded_memory, mutate_bytes, tmp_path, data):
     path = tmp_path / "mutated.csv"
-    path.write_bytes(bytes(raw))
+    path.write_bytes(mutate_bytes(data, good_log(tmp_path).read_bytes(), edits=8, span=40))
     try:
         flight = read_log(path)
     except ValueError as exc:
