@@ -38,7 +38,9 @@ Heaviside term reads, which makes a chaser's crash cost up to -10^6 for crashing
 remaining step penalties, and per step the most too-close penalties left), the runner's timeout term is held
 at >= -C2 and the chasers pay
 their remaining step penalties when the runner reaches, so that crashing never pays; ``crash_cost="paper"``
-is the literal rule, under which a learner is paid to crash early. See `pb_pursuit.game.referee` for why each
+is the literal rule, under which a learner is paid to crash early. ``chaser_existential="at_capture"`` pays the
+chasers' existential penalty as one sum instead: nothing per step, and a capture also earns w1/T_max per step
+it saved (every chaser return is its per-step return plus w1). See `pb_pursuit.game.referee` for why each
 open case was decided so.
 
 ## Starting state
@@ -79,7 +81,7 @@ the shipped tello.urdf, a TelloParams, or the path of a `pb-pursuit calibrate` Y
 on them), randomization=None, latency=None, seed via reset(seed=...), and every GameConfig field:
 vmax, runner_vmax, omega_max, action_dim, max_steps, w1, c1, c2, d_eps, frame, yaw_spawn, velocities, history,
 spawn_clearance, spawn_separation, dynamics ("tello" or "paper", below), physics (the dynamics' own: "full"
-for "tello", "pyb" for "paper"), pyb_hz (240), ctrl_hz (48), arena, too_close, crash_cost, judge,
+for "tello", "pyb" for "paper"), pyb_hz (240), ctrl_hz (48), arena, too_close, crash_cost, chaser_existential, judge,
 capture_distance, arrival_distance.
 
 ## Dynamics

@@ -13,6 +13,7 @@ YAW_SPAWNS = ("random", "zero")  # drones start with a uniform random heading, o
 TOO_CLOSE = ("per_step", "per_approach")  # the too-close penalty on every step within d_eps, or once per approach
 CRASH_COSTS = ("remaining", "paper")  # a crash also costs what staying in could still have cost, or only -C2
 JUDGES = ("contact", "distance")  # outcomes from contacts only, or also from the flights' distances
+CHASER_EXISTENTIALS = ("per_step", "at_capture")  # the chasers' -w1/T_max every step, or the same sum at the end
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,6 +32,7 @@ class GameConfig:
     d_eps: float = 0.5
     too_close: str = "per_approach"
     crash_cost: str = "remaining"
+    chaser_existential: str = "per_step"
     judge: str = "contact"
     capture_distance: float = 0.35
     arrival_distance: float = 0.20
@@ -59,6 +61,7 @@ class GameConfig:
         check_choice("yaw_spawn", self.yaw_spawn, YAW_SPAWNS)
         check_choice("too_close", self.too_close, TOO_CLOSE)
         check_choice("crash_cost", self.crash_cost, CRASH_COSTS)
+        check_choice("chaser_existential", self.chaser_existential, CHASER_EXISTENTIALS)
         check_choice("judge", self.judge, JUDGES)
         if self.frame == "world" and not (self.yaw_spawn == "zero" and self.action_dim == 3):
             raise ValueError(f"frame='world' with yaw_spawn={self.yaw_spawn!r} and action_dim={self.action_dim} "

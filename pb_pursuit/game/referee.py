@@ -28,6 +28,13 @@ drones would cost more. Decisions the paper leaves open, taken here and tested i
   reach is kept: reaching at step t still returns C1 - 10 t. No agent's return is then higher for crashing
   than for any ending without a crash (per approach: without a new approach to a teammate);
   tests/game/test_referee.py enumerates them.
+- ``chaser_existential="at_capture"`` pays the chasers' existential penalty as one sum at the end instead of
+  -w1/T_max every step: nothing per step, and a capture (or a runner driven into a wall) also earns the step
+  penalties the episode no longer needs, w1/T_max per remaining step. Every chaser return is then its
+  per-step return plus w1, whatever happens: the same task. Why: per step, a chaser's return hangs on when the
+  runner reaches its target (charged the remaining penalties then, or paid to let it reach early under the
+  literal rule), which a chaser cannot see, so its value cannot be learnt and the capture signal drowns in
+  that noise. ``"per_step"`` is the paper's.
 - ``judge="distance"`` (the flights' rule, `flight-geometry`): a capture is also a chaser within
   ``capture_distance`` (0.35 m) of the runner, an arrival also the runner within ``arrival_distance`` (0.20 m)
   of the target's centre, beside the contacts (``judge="contact"``, the default).
@@ -67,6 +74,7 @@ class Referee:
         self.target = np.zeros(3)
         self.start_distance = 1.0
         self._too_close = config.n_chasers > 1
+        self._chasers_per_step = config.chaser_existential == "per_step"
         self._per_step = config.too_close == "per_step"
         self._by_distance = config.judge == "distance"
 
@@ -74,6 +82,8 @@ class Referee:
         """A new episode: everyone in, the runner at ``runner`` (3,) and the target at ``target`` (3,) [m]."""
         self.active[:] = True
         self._rewards[:] = self.config.step_penalty
+        if not self._chasers_per_step:
+            self._rewards[1:] = 0.0
         self._apart[:] = True
         self.target = np.array(target, dtype=float)
         self.start_distance = float(np.linalg.norm(self.target - np.asarray(runner, dtype=float)))
@@ -127,11 +137,12 @@ class Referee:
         charges_remaining = cfg.crash_cost == "remaining"
         if outcome == "reached":
             rewards[0] += cfg.c1
-            if charges_remaining:  # the chasers failed: they pay the step penalties they would still have paid
-                rewards[1:][active[1:]] += remaining * cfg.step_penalty
+            if charges_remaining and self._chasers_per_step:  # the chasers failed: they pay the step penalties
+                rewards[1:][active[1:]] += remaining * cfg.step_penalty  # they would still have paid
         elif outcome in ("captured", "runner_crash"):
             rewards[0] -= cfg.c2 - (remaining * cfg.step_penalty if charges_remaining else 0.0)
-            rewards[1:][in_game[1:]] += cfg.c1
+            saved = 0.0 if self._chasers_per_step else -remaining * cfg.step_penalty
+            rewards[1:][in_game[1:]] += cfg.c1 + saved
         elif outcome == "timeout":
             progress = cfg.c1 * (1.0 - np.linalg.norm(self.target - pos[0]) / self.start_distance)
             rewards[0] += max(progress, -cfg.c2) if charges_remaining else progress
@@ -146,7 +157,8 @@ class Referee:
         if cfg.crash_cost != "remaining":
             return 0.0
         too_close = cfg.c2 * remaining if teammates_left and cfg.too_close == "per_step" else 0.0
-        return remaining * -cfg.step_penalty + too_close
+        steps = remaining * -cfg.step_penalty if self._chasers_per_step else 0.0  # else nothing was due per step
+        return steps + too_close
 
     def _within_capture_distance(self, pos, in_game) -> bool:
         """A chaser of ``in_game`` within ``capture_distance`` of the runner (centre to centre)."""

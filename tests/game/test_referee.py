@@ -1,6 +1,7 @@
 """The referee's incentives, enumerated: with ``crash_cost="remaining"`` no agent's return is higher for crashing
 than for any ending without a crash that the same history allows (with the too-close penalty per approach:
 without a new approach to a teammate); the paper's literal rule pays crashing."""
+import dataclasses
 import itertools
 
 import numpy as np
@@ -76,11 +77,32 @@ def crash_pays_for_the_runner(config) -> list:
     return [(c, o) for c in crashes for o in others if c > o + 1e-9]
 
 
+@pytest.mark.parametrize("existential", ["per_step", "at_capture"])
 @pytest.mark.parametrize("too_close", ["per_step", "per_approach"])
-def test_no_crash_pays_more_than_any_ending_without_one(too_close):
-    config = GameConfig(n_chasers=2, max_steps=T, too_close=too_close)
+def test_no_crash_pays_more_than_any_ending_without_one(too_close, existential):
+    config = GameConfig(n_chasers=2, max_steps=T, too_close=too_close, chaser_existential=existential)
     assert crash_pays_for_a_chaser(config) == []
     assert crash_pays_for_the_runner(config) == []
+
+
+@pytest.mark.parametrize("too_close", ["per_step", "per_approach"])
+def test_the_chasers_existential_penalty_at_capture_is_the_same_task_shifted_by_w1(too_close):
+    per_step = GameConfig(n_chasers=2, max_steps=T, too_close=too_close)
+    at_capture = dataclasses.replace(per_step, chaser_existential="at_capture")
+    compared = 0
+    for close in itertools.product((False, True), repeat=T):
+        for ending, at in [("timeout", T)] + [(e, at) for e in ("crash", "captured", "reached", "runner_crash")
+                                              for at in range(1, T + 1)]:
+            shifted = chaser_return(at_capture, close, ending, at)
+            assert shifted == pytest.approx(chaser_return(per_step, close, ending, at) + per_step.w1)
+            compared += 1
+    assert compared == 2 ** T * (4 * T + 1)
+    referee = Referee(at_capture)  # nothing is paid per step; a capture at step 2 earns the T - 2 steps it saved
+    referee.start(RUNNER, TARGET)
+    assert referee.judge([], np.array([RUNNER, CHASER_0, FAR]), 1).rewards[1] == 0.0
+    captured = referee.judge([(0, 1)], np.array([RUNNER, CHASER_0, FAR]), 2)
+    np.testing.assert_allclose(captured.rewards[1:], 1000 + (T - 2) * 10000 / T)
+    assert captured.rewards[0] == pytest.approx(runner_return(per_step, "captured", 2) + 10000 / T)
 
 
 def test_the_paper_literal_rule_pays_crashing_early():
