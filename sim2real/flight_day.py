@@ -56,6 +56,7 @@ ROLES_IN_ORDER = ("runner", "chaser_0", "chaser_1")
 FLIGHT_HOMES = ((1.0, 1.3), (0.0, 2.5), (0.0, 0.1))  # the twin's default parking spots [m], near the starts
 HOME_HEIGHT = 1.0  # m: the lowest layer of the flights to the starts and home
 LAYER_SPACING = 0.5  # m between the layers: drone k crosses the room at HOME_HEIGHT + k * LAYER_SPACING
+WARM_LEAD_S = 0.0015  # s: how long before a frame is due the policies are run once to have their weights in cache
 
 
 class FlightAbort(RuntimeError):
@@ -366,8 +367,12 @@ class FlightDay:
             outcome = referee.judge([], pos, step).outcome
             if outcome is not None:
                 return self._ended(outcome, step, closest, "")
-            ticker.wait()
+            ticker.wait(arrived, self._warm)
         return self._ended("timeout", self.game.max_steps, closest, "")
+
+    def _warm(self) -> None:
+        self.runner.warm()
+        self.chasers.warm()
 
     @staticmethod
     def _ended(outcome, steps, closest, reason) -> dict:
@@ -524,14 +529,31 @@ class _TickLog:
 
 
 class _Ticker:
-    def __init__(self, rate_hz: float):
-        self.period, self.next = 1.0 / rate_hz, time.monotonic() + 1.0 / rate_hz
+    """Paces a loop at ``rate_hz`` at most. Given the last frame's arrival and a ``warm`` call, it also runs
+    ``warm`` ``WARM_LEAD_S`` before the next frame is due (one loop period after the last, or later when the
+    frames come more slowly than the loop: their spacing is followed), so that the policies' weights are in the
+    cache when it comes."""
 
-    def wait(self) -> None:
-        delay = self.next - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        self.next = max(self.next + self.period, time.monotonic())
+    def __init__(self, rate_hz: float):
+        self.period = 1.0 / rate_hz
+        self.next = time.perf_counter() + self.period
+        self.spacing, self._last_arrival = self.period, None  # of the frames the loop was given
+
+    def wait(self, arrived: float | None = None, warm=None) -> None:
+        if warm is not None and arrived is not None:
+            if self._last_arrival is not None:
+                self.spacing += 0.2 * (arrived - self._last_arrival - self.spacing)
+            self._last_arrival = arrived
+            _sleep_until(max(self.next, arrived + self.spacing) - WARM_LEAD_S)
+            warm()
+        _sleep_until(self.next)
+        self.next = max(self.next + self.period, time.perf_counter())
+
+
+def _sleep_until(when: float) -> None:
+    delay = when - time.perf_counter()
+    if delay > 0:
+        time.sleep(delay)
 
 
 def _percentiles(values) -> dict | None:

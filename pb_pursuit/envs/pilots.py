@@ -65,6 +65,7 @@ class Pilot:
         # a recurrent policy (`pb_pursuit.policies.recurrent`) keeps a state per drone, zeroed at reset
         self._state = policy.initial_state(config.n_drones) if getattr(policy, "state_size", 0) else None
         self.last_observations = np.empty((0, 0))
+        self._last_rows = []
 
     def seed(self, seed: int, stream: int = 2) -> None:
         """Seed this pilot's generator: key [seed, stream], apart from the env's spawns (key seed) and its
@@ -83,6 +84,23 @@ class Pilot:
             return {}
         return self._act(agents, self._layout.frames_from_rows(self.env.target, self.env.sim.rows, self._frame))
 
+    def warm(self) -> None:
+        """Run the policy once more on the observations it was last shown and forget the answer: its history,
+        recurrent state and random stream stay as they were. A flight loop calls this just before a frame is
+        due, so that the policy's weights are back in the cache when the frame comes: after the idle part of a
+        tick on a shared machine, fetching them again can cost more than the inference itself (docs/sim2real.md,
+        Loop latency)."""
+        if not self._last_rows:
+            return
+        rng = getattr(self.policy, "rng", None)
+        kept = None if rng is None else rng.bit_generator.state
+        if self._state is not None:
+            self.policy.step(self.last_observations, self._state[:, :, self._last_rows].copy())
+        else:
+            self.policy.act(self.last_observations)
+        if rng is not None:
+            rng.bit_generator.state = kept
+
     def actions_at(self, agents, target, pos, vel, yaws) -> dict:
         """{agent: action} for ``agents`` from a state measured outside the simulator (motion capture on flight
         day): the target (3,), every drone's position and velocity (n, 3) [m, m/s, world frame, runner first]
@@ -99,6 +117,7 @@ class Pilot:
             self._history.push(frame)
             obs = self._history.frames[rows, :, :self._width].reshape(len(rows), -1)
         self.last_observations = obs  # (len(agents), obs_dim): what the policy was shown, for flight logs
+        self._last_rows = rows
         if self.rng is not None and hasattr(self.policy, "rng"):
             self.policy.rng = self.rng
         if self._state is not None:

@@ -42,3 +42,33 @@ def test_an_opponent_sees_what_the_game_would_show_it(history):
     finally:
         env.close()
         reference.close()
+
+
+def test_warming_a_pilot_runs_its_policy_but_changes_nothing_it_flies_by():
+    from pb_pursuit.envs.pilots import Pilot
+    from pb_pursuit.policies import load
+
+    env = pursuit_evasion_v0.parallel_env(n_chasers=2)
+    try:
+        env.reset(seed=1)
+        pilots = [Pilot(load("random", role="chaser", seed=5), env, "chaser") for _ in range(2)]
+        warmed = [0]
+        original = pilots[1].policy.act
+
+        def counted(obs):
+            warmed[0] += 1
+            return original(obs)
+
+        pilots[1].policy.act = counted
+        pilots[1].warm()  # nothing shown yet: nothing to run
+        assert warmed[0] == 0
+        first = [pilot.actions(["chaser_0", "chaser_1"]) for pilot in pilots]
+        pilots[1].warm()
+        assert warmed[0] == 2  # the policy ran on its last observations ...
+        second = [pilot.actions(["chaser_0", "chaser_1"]) for pilot in pilots]
+        for a, b in ((first[0], first[1]), (second[0], second[1])):  # ... but its random stream did not move
+            for agent in a:
+                np.testing.assert_array_equal(a[agent], b[agent])
+        assert not np.array_equal(first[0]["chaser_0"], second[0]["chaser_0"])
+    finally:
+        env.close()

@@ -232,3 +232,19 @@ def test_a_flight_day_flies_a_twin_served_by_another_process(config_file, tmp_pa
     finally:
         os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=30)
+
+
+def test_the_loop_warms_its_policies_just_before_the_next_frame_is_due():
+    from pb_pursuit.sim2real.flight_day import WARM_LEAD_S, _Ticker
+
+    ticker = _Ticker(50.0)
+    waits = []
+    for _ in range(3):  # frames 30 ms apart: slower than the 50 Hz loop, so their spacing sets when to warm
+        arrived = time.perf_counter()
+        calls = []
+        ticker.wait(arrived, lambda: calls.append(time.perf_counter()))
+        assert len(calls) == 1
+        waits.append(calls[0] - arrived)
+        time.sleep(max(0.0, 0.03 - (time.perf_counter() - arrived)))
+    assert min(waits) >= ticker.period - WARM_LEAD_S  # never long before the frame (sleep does not end early)
+    assert 0.02 < ticker.spacing < 0.03  # following the frames' 30 ms
