@@ -19,6 +19,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from pb_pursuit.common.atomic_write import write_json
 from pb_pursuit.policies.files import save_sb3
 from pb_pursuit.training import ppo, team_envs
+from pb_pursuit.training.imitation import imitate
 from pb_pursuit.training.recipe import Recipe
 from pb_pursuit.training.run_dir import (
     RunDirectory,
@@ -149,7 +150,8 @@ def _team_venv(recipe, phase: Phase, seed: int):
 
 def _learner(run, recipe, phase: Phase, venv, checkpoint: Path | None, seed: int):
     """The phase's learner and its (normalised) env: from the checkpoint, warm-started from the team's last
-    phase (widened when the observation grew), or fresh."""
+    phase (widened when the observation grew), or fresh (cloned from a scripted policy first when the recipe's
+    ``schedule.imitate`` names one for the team)."""
     settings = recipe.ppo_for(phase.team)
     ppo.use_threads(settings)
     if checkpoint is not None:
@@ -160,7 +162,13 @@ def _learner(run, recipe, phase: Phase, venv, checkpoint: Path | None, seed: int
         return warm_learner(recipe, run.root / phase.warm_from, venv, seed, str(run.root / "tensorboard"),
                             team=phase.team)
     venv = team_envs.normalized(venv, recipe)
-    return ppo.build_model(settings, venv, seed, tensorboard_log=str(run.root / "tensorboard")), venv
+    model = ppo.build_model(settings, venv, seed, tensorboard_log=str(run.root / "tensorboard"))
+    teacher = dict(recipe.schedule.imitate).get(phase.team)
+    if teacher is not None:
+        fit = imitate(model, venv, teacher, phase.team, phase.n_chasers, recipe.game_settings,
+                      recipe.schedule.imitation_steps, seed)
+        log.info("phase %s: the %s starts from a clone of %r (%s)", phase.name, phase.team, teacher, fit)
+    return model, venv
 
 
 def warm_learner(recipe: Recipe, source: Path, venv, seed: int, tensorboard_log: str | None = None,

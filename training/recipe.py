@@ -167,6 +167,8 @@ class ScheduleSettings:
     eval_scenario: str = "paper-test"
     checkpoint_steps: int = 50_000
     direct_steps: int = 0  # kind "direct": rollout-sized turns when 0
+    imitate: tuple = ()  # ((team, scripted policy), ...): a team's first phase starts from a clone of it
+    imitation_steps: int = 3000  # vector steps of the scripted policy's rollouts to clone from
 
     def check(self, at):
         check_choice(f"{at}.kind", self.kind, SCHEDULE_KINDS)
@@ -178,6 +180,12 @@ class ScheduleSettings:
         check_choice(f"{at}.eval_scenario", self.eval_scenario, ("random", "paper-test", "flight-geometry"))
         check_count(f"{at}.checkpoint_steps", self.checkpoint_steps, minimum=1)
         check_count(f"{at}.direct_steps", self.direct_steps)
+        check_count(f"{at}.imitation_steps", self.imitation_steps, minimum=1)
+        from pb_pursuit.training.imitation import teachers
+
+        for team, teacher in self.imitate:
+            check_choice(f"{at}.imitate key", team, ROLES)
+            check_choice(f"{at}.imitate.{team}", teacher, teachers())
         opponents = dict(self.opponents)
         if set(opponents) != set(ROLES) or not all(isinstance(v, str) for v in opponents.values()):
             raise ValueError(f"{at}.opponents must give a policy spec for both 'runner' and 'chaser', got "
@@ -232,6 +240,7 @@ class Recipe:
         data["game"] = dict(self.game)
         data["ppo_chaser"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.ppo_chaser}
         data["schedule"]["opponents"] = dict(self.schedule.opponents)
+        data["schedule"]["imitate"] = dict(self.schedule.imitate)
         data["schedule"]["phases"] = [dict(p) for p in self.schedule.phases]
         data["ppo"]["net_arch"] = list(self.ppo.net_arch)
         data["sweep"] = {self.sweep[0]: list(self.sweep[1])} if self.sweep else {}
@@ -315,6 +324,11 @@ def from_dict(data: dict, source: str = "") -> Recipe:
                     raise ValueError(f"schedule.opponents must be a mapping, got {excerpt(values['opponents'])}")
                 values["opponents"] = tuple(sorted({**dict(ScheduleSettings.opponents),
                                                     **values["opponents"]}.items()))
+            if "imitate" in values:
+                if not isinstance(values["imitate"], dict):
+                    raise ValueError(f"schedule.imitate must map a team to a scripted policy, e.g. {{chaser: pid}}, "
+                                     f"got {excerpt(values['imitate'])}")
+                values["imitate"] = tuple(sorted(values["imitate"].items()))
             if "phases" in values:
                 if not isinstance(values["phases"], list):
                     raise ValueError(f"schedule.phases must be a list, got {excerpt(values['phases'])}")

@@ -12,6 +12,7 @@ ppo:
   net_arch: [128, 128]
 schedule:
   kind: fixed
+  imitate: {}              # CPC-TP's LSTM policies start fresh, as its paper trains them
   phases:
     - {team: chaser, opponent: straight}
     - {team: runner, opponent: pid}

@@ -19,6 +19,8 @@ game:
   randomization: tello
   latency: tello
   too_close: per_approach   # the game's default; per_step (the paper's) drowned the chasers' capture signal
+  chaser_existential: at_capture  # the chasers' -w1/T_max paid as one sum at a capture: the same returns plus w1,
+                            # without the part a chaser cannot see coming (when the runner reaches its target)
 shaping:
   runner: 100.0             # Phi = -100 d; 0 is the paper's sparse reward, which S0 does not learn from here
   chaser: 100.0
@@ -38,9 +40,6 @@ ppo:
   activation: silu          # the paper's text says sigmoid; its released models use swish (silu)
   log_std_init: -1.0        # SB3's default 0 (std 1 at vmax) crashes the runner into walls before it learns
   normalize: true
-ppo_chaser:                 # the chasers' learner (the runner's is above)
-  use_sde: true             # gSDE: with independent noise every step, the laggy drones hardly feel it and
-  sde_sample_freq: -1       # the chasers kept hovering (no capture in 500 test episodes after 880k steps)
 schedule:
   kind: ams
   cold_start_steps: 1500000
@@ -50,6 +49,8 @@ schedule:
   eval_episodes: 500
   eval_scenario: paper-test
   checkpoint_steps: 100000
+  imitate: {chaser: pid}    # the first chaser phase starts from a clone of the PID chaser; the paper's random
+  imitation_steps: 3000     # network hovered (4 captures in 100 test episodes after 1.6M steps, with gSDE)
 phase:
   max_steps: 3000000
   min_episodes: 12000       # 2000 and 6000 ended chaser phases at 819k and 881k steps, the chasers still hovering

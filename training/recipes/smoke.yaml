@@ -13,6 +13,7 @@ ppo:
   n_epochs: 1
   net_arch: [16, 16]
 schedule:
+  imitation_steps: 20
   cold_start_steps: 512
   k_max: 1
   eval_episodes: 4
