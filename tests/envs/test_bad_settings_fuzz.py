@@ -35,7 +35,8 @@ BAD_VALUES = st.one_of(st.booleans(), st.text(max_size=5), st.floats(allow_nan=T
                        st.integers(-10**9, 10**9), st.none(), st.lists(st.integers(), max_size=3),
                        st.complex_numbers(max_magnitude=1e3))
 FIELDS = ("n_chasers", "vmax", "omega_max", "action_dim", "max_steps", "d_eps", "frame", "velocities", "history",
-          "too_close", "crash_cost", "chaser_existential", "judge", "pyb_hz", "ctrl_hz", "dynamics", "physics", "capture_distance")
+          "too_close", "crash_cost", "chaser_existential", "judge", "pyb_hz", "ctrl_hz", "dynamics", "physics",
+          "capture_distance")
 
 
 @settings(max_examples=120, deadline=None, derandomize=True,

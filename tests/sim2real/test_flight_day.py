@@ -242,7 +242,7 @@ def test_the_loop_warms_its_policies_just_before_the_next_frame_is_due():
     for _ in range(3):  # frames 30 ms apart: slower than the 50 Hz loop, so their spacing sets when to warm
         arrived = time.perf_counter()
         calls = []
-        ticker.wait(arrived, lambda: calls.append(time.perf_counter()))
+        ticker.wait(arrived, lambda calls=calls: calls.append(time.perf_counter()))
         assert len(calls) == 1
         waits.append(calls[0] - arrived)
         time.sleep(max(0.0, 0.03 - (time.perf_counter() - arrived)))
