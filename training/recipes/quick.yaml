@@ -11,7 +11,7 @@ ppo:
   n_epochs: 10
   net_arch: [64, 64]        # the small network learns S0 in half the steps of the paper's, at twice the rate
 schedule:
-  imitation_steps: 1000
+  imitation_steps: 500
   cold_start_steps: 750000  # 400k steps with 5 epochs over 512-step rollouts reached 2 of 50 targets
   k_max: 2
   eval_episodes: 50
