@@ -23,7 +23,7 @@ from pb_pursuit.common.vocabulary import frame_width
 from pb_pursuit.policies import BUILT_IN, load
 
 NOISE = 0.3  # std of the action noise flown around the teacher's actions
-EPOCHS = 30
+GRADIENT_STEPS = 1500  # of the fit, each on a batch drawn from every visited observation
 BATCH = 512
 LEARNING_RATE = 1e-3
 UNFINISHED = 300  # the last steps of each entry are left out of the value fit: their returns are cut short
@@ -85,16 +85,14 @@ def _fit(model, venv, raw, labels, returns, seed: int) -> dict:
     optimizer = torch.optim.Adam(policy.parameters(), lr=LEARNING_RATE)
     generator = torch.Generator().manual_seed(seed)
     action_loss = value_loss = torch.zeros(())
-    for _ in range(EPOCHS):
-        order = torch.randperm(len(obs), generator=generator)
-        for start in range(0, len(obs), BATCH):
-            batch = order[start:start + BATCH]
-            mean = policy.get_distribution(obs[batch]).distribution.mean
-            action_loss = ((mean - actions[batch]) ** 2).mean()
-            batch = batch[batch < len(valued)]
-            value_loss = ((policy.predict_values(valued[batch]).squeeze(-1) - targets[batch]) ** 2).mean()
-            optimizer.zero_grad()
-            (action_loss + 0.5 * value_loss).backward()
-            optimizer.step()
+    for _ in range(GRADIENT_STEPS):
+        batch = torch.randint(len(obs), (BATCH,), generator=generator)
+        mean = policy.get_distribution(obs[batch]).distribution.mean
+        action_loss = ((mean - actions[batch]) ** 2).mean()
+        batch = batch[batch < len(valued)]
+        value_loss = ((policy.predict_values(valued[batch]).squeeze(-1) - targets[batch]) ** 2).mean()
+        optimizer.zero_grad()
+        (action_loss + 0.5 * value_loss).backward()
+        optimizer.step()
     return {"action_mse": action_loss.item(), "value_mse": value_loss.item(),
             "return_var": float(targets.var()) if len(targets) > 1 else 0.0, "samples": int(len(obs))}

@@ -118,8 +118,8 @@ def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_p
         if remaining > 0:
             _learning.set()
             try:
-                model.learn(remaining, callback=callback, reset_num_timesteps=False, tb_log_name=phase.name,
-                            progress_bar=False)
+                model.learn(remaining, callback=[callback, ppo.StageThreads(recipe.ppo_for(phase.team))],
+                            reset_num_timesteps=False, tb_log_name=phase.name, progress_bar=False)
             finally:
                 _learning.clear()
             if _stop.is_set():

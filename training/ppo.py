@@ -6,8 +6,11 @@ sb3-contrib's RecurrentPPO with an LSTM (CPC-TP's policy) instead of PPO.
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import torch
+from stable_baselines3.common.callbacks import BaseCallback
 
 from pb_pursuit.training.recipe import PPOSettings
 
@@ -31,6 +34,26 @@ def use_threads(settings: PPOSettings) -> None:
     are batches of a few observations, and with the env processes busy on every core, torch's worker threads
     spin against them (docs/training.md, Throughput, has the measurement)."""
     torch.set_num_threads(settings.torch_threads)
+
+
+class StageThreads(BaseCallback):
+    """Torch threads by stage of PPO: ``torch_threads`` while a rollout steps the env processes (their cores
+    are busy, and idle torch threads would spin against them), ``update_threads`` (0: one per core this
+    process may use) while PPO updates the network, when the env processes wait for it."""
+
+    def __init__(self, settings: PPOSettings):
+        super().__init__()
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        self.rollout, self.update = settings.torch_threads, settings.update_threads or cores
+
+    def _on_rollout_start(self) -> None:
+        torch.set_num_threads(self.rollout)
+
+    def _on_rollout_end(self) -> None:
+        torch.set_num_threads(self.update)
+
+    def _on_step(self) -> bool:
+        return True
 
 
 def build_model(settings: PPOSettings, venv, seed: int, tensorboard_log: str | None = None):

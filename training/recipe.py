@@ -100,6 +100,7 @@ class PPOSettings:
     lstm_hidden: int = 128
     device: str = "cpu"
     torch_threads: int = 1  # the learner's; the env processes use the cores, and spinning threads cost more
+    update_threads: int = 0  # the learner's while it updates (the env processes wait then); 0: one per core
 
     def check(self, at):
         check_count(f"{at}.n_envs", self.n_envs, minimum=1, maximum=256)
@@ -126,6 +127,7 @@ class PPOSettings:
         check_count(f"{at}.lstm_hidden", self.lstm_hidden, minimum=1, maximum=4096)
         check_choice(f"{at}.device", self.device, ("cpu", "cuda", "auto"))
         check_count(f"{at}.torch_threads", self.torch_threads, minimum=1, maximum=256)
+        check_count(f"{at}.update_threads", self.update_threads, maximum=256)
         rollout = self.n_envs * self.n_steps
         if rollout % self.batch_size:
             raise ValueError(f"{at}.batch_size ({self.batch_size}) must divide the rollout, n_envs x n_steps = "
@@ -271,7 +273,7 @@ class Recipe:
 SECTIONS = {"shaping": ShapingSettings, "ppo": PPOSettings, "schedule": ScheduleSettings, "phase": PhaseRule}
 TOP_KEYS = ("name", "description", "seed", "extends", "game", "sweep", "ppo_chaser") + tuple(SECTIONS)
 # PPO keys both teams share: the envs' (how many, their discount and scaling) and the machine's
-CHASER_SHARED = ("n_envs", "gamma", "normalize", "device", "torch_threads")
+CHASER_SHARED = ("n_envs", "gamma", "normalize", "device", "torch_threads", "update_threads")
 
 
 def load_recipe(spec) -> Recipe:

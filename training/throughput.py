@@ -42,10 +42,11 @@ def learning_rate_steps(recipe: Recipe, team: str, rollouts: int, seed: int = 0)
     settings = recipe.ppo_for(team)
     try:
         model = ppo.build_model(settings, venv, seed)
-        model.learn(venv.num_envs * settings.n_steps)  # the first rollout also builds and warms everything
+        threads = ppo.StageThreads(settings)  # as the phases train
+        model.learn(venv.num_envs * settings.n_steps, callback=threads)  # the first rollout also warms everything
         steps = rollouts * venv.num_envs * settings.n_steps
         start = time.perf_counter()
-        model.learn(steps, reset_num_timesteps=False)
+        model.learn(steps, callback=threads, reset_num_timesteps=False)
         return steps / (time.perf_counter() - start)
     finally:
         venv.close()

@@ -1,0 +1,66 @@
+"""The learner's set-up: torch threads by stage of PPO, and a team's first phase cloned from a scripted policy."""
+import gymnasium
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from pb_pursuit.training import ppo
+from pb_pursuit.training.recipe import PPOSettings
+
+
+class ThreadsSeen(gymnasium.Wrapper):
+    """Records how many torch threads there are whenever the env is stepped."""
+
+    seen: list = []
+
+    def step(self, action):
+        ThreadsSeen.seen.append(torch.get_num_threads())
+        return self.env.step(action)
+
+
+def test_the_update_gets_every_core_and_the_rollout_one_thread():
+    before = torch.get_num_threads()
+    try:
+        venv = DummyVecEnv([lambda: ThreadsSeen(gymnasium.make("CartPole-v1"))])
+        model = PPO("MlpPolicy", venv, n_steps=64, batch_size=32, n_epochs=1, seed=0)
+        updates = []
+        train = model.train
+
+        def spied():
+            updates.append(torch.get_num_threads())
+            train()
+
+        model.train = spied
+        ThreadsSeen.seen = []
+        model.learn(192, callback=ppo.StageThreads(PPOSettings(torch_threads=1, update_threads=3)))
+        assert updates == [3, 3, 3] and set(ThreadsSeen.seen) == {1} and len(ThreadsSeen.seen) == 192
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_a_clone_of_the_pid_chaser_flies_like_it():
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from pb_pursuit.envs.chaser_vec_env import ChaserVecEnv
+    from pb_pursuit.policies import load
+    from pb_pursuit.training.imitation import imitate
+
+    game = {"velocities": True, "max_steps": 200}
+    venv = VecNormalize(ChaserVecEnv(n_arenas=2, n_workers=1, runner_policy="straight", n_chasers=2, seed=0,
+                                     **game))
+    try:
+        model = ppo.build_model(PPOSettings(net_arch=(64, 64), n_steps=64, batch_size=64), venv, seed=0)
+        pid = load("pid", role="chaser", n_chasers=2)
+        obs = venv.reset()
+        raw = venv.get_original_obs()
+        fresh = np.abs(model.predict(obs, deterministic=True)[0] - pid.act(raw[:, :6])).mean()
+        fit = imitate(model, venv, "pid", "chaser", 2, game, steps=400, seed=0)
+        assert fit["samples"] == 400 * 4 and fit["action_mse"] < 0.01
+        gaps = []
+        for _ in range(100):  # on states of its own flight, the clone acts as PID would
+            obs, *_ = venv.step(model.predict(obs, deterministic=True)[0])
+            gaps.append(np.abs(model.predict(obs, deterministic=True)[0] - pid.act(venv.get_original_obs()[:, :6])))
+        assert np.mean(gaps) < 0.1 < fresh
+    finally:
+        venv.close()
