@@ -351,6 +351,10 @@ def from_dict(data: dict, source: str = "") -> Recipe:
     recipe = Recipe(name=data["name"], description=data.get("description", ""), seed=seed,
                     game=tuple(sorted(game.items())), sweep=_sweep(data.get("sweep") or {}), source=source,
                     ppo_chaser=tuple(sorted(chaser.items())), **sections)
+    recurrent = [team for team, _ in recipe.schedule.imitate if recipe.ppo_for(team).recurrent]
+    if recurrent:
+        raise ValueError(f"schedule.imitate: the {recurrent[0]}'s learner is recurrent (ppo.recurrent), and a "
+                         f"recurrent learner cannot be cloned from a scripted policy; use imitate: {{}}")
     recipe.variants()  # every run of a sweep is checked now, not when its turn comes
     return recipe
 
