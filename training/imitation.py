@@ -4,8 +4,8 @@ Why (recipe key ``schedule.imitate``, e.g. ``{chaser: pid}``): a fresh chaser ne
 that PPO never sees what a capture pays. Against a runner flying to its target, the chasers of the paper's
 schedule learnt to hover, and a chaser's return cannot be predicted from its own observation (it does not see
 the target), so the rare capture is lost in the noise of the value estimate (docs/training.md has the
-measurements). Cloned from the paper's PID chaser, the first chaser phase captures from its first rollout and
-PPO improves on that; the paper starts from a random network (``imitate: {}``).
+measurements). Cloned from the paper's PID chaser, the first chaser phase captures from its first rollout, and
+PPO starts from there; the paper starts from a random network (``imitate: {}``).
 
 `imitate` flies the teacher in the phase's own (normalised) env for ``steps`` vector steps with Gaussian action
 noise (so that the clone also sees states a little off the teacher's path), then fits the learner's mean

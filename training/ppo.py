@@ -6,13 +6,12 @@ sb3-contrib's RecurrentPPO with an LSTM (CPC-TP's policy) instead of PPO.
 """
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 from pb_pursuit.training.recipe import PPOSettings
+from pb_pursuit.training.team_envs import usable_cores
 
 ACTIVATION_MODULES = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "sigmoid": torch.nn.Sigmoid, "silu": torch.nn.SiLU}
 
@@ -43,8 +42,7 @@ class StageThreads(BaseCallback):
 
     def __init__(self, settings: PPOSettings):
         super().__init__()
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-        self.rollout, self.update = settings.torch_threads, settings.update_threads or cores
+        self.rollout, self.update = settings.torch_threads, settings.update_threads or usable_cores()
 
     def _on_rollout_start(self) -> None:
         torch.set_num_threads(self.rollout)

@@ -26,10 +26,14 @@ from pb_pursuit.training.shaping import DistanceShaping
 OUTCOME_KEYS = ("outcome",)
 
 
+def usable_cores() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def worker_count(n_envs: int) -> int:
     """Processes for ``n_envs`` envs: one per core this process may use, at most one per env."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return max(1, min(n_envs, cores))
+    return max(1, min(n_envs, usable_cores()))
 
 
 class _RunnerFactory:
