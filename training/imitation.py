@@ -36,7 +36,7 @@ def teachers() -> list[str]:
 
 
 def imitate(model, venv, teacher: str, team: str, n_chasers: int, game: dict, steps: int, seed: int) -> dict:
-    """Clone ``teacher`` (a `teachers` name) into ``model`` (a fresh SB3 PPO of ``venv``, whose observations
+    """Clone ``teacher`` (a `teachers` name) into ``model`` (a fresh SB3 PPO of ``venv``, whose observations are
     the ``team``'s with ``n_chasers`` chasers in ``game``); returns the fit's final losses."""
     if teacher not in teachers():
         raise ValueError(f"a team can imitate one of {teachers()}, got {teacher!r}")
