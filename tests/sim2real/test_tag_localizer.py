@@ -69,11 +69,15 @@ def test_bad_inputs_are_refused(frames):
 
 def test_bench_tags_reports_detection_time_and_error(tmp_path):
     import json
+    import subprocess
+    import sys
 
-    from pb_pursuit.cli import main
-
+    # as a user runs it, in a process of its own: twice, in-process at the end of the whole suite, the test
+    # process died of an abort in native code that no run of this file alone has shown
     out = tmp_path / "tags.json"
-    assert main(["bench", "--tags", "--json", str(out)]) == 0
+    done = subprocess.run([sys.executable, "-m", "pb_pursuit.cli", "bench", "--tags", "--json", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
     rows = json.loads(out.read_text())["per_distance"]
     assert [r["distance_m"] for r in rows] == [1.0, 2.0, 3.0]
     assert all(r["detect_ms"] > 0 and r["error_m"] is not None and r["error_m"] < 0.1 for r in rows)
