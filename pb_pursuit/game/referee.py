@@ -31,10 +31,10 @@ drones would cost more. Decisions the paper leaves open, taken here and tested i
 - ``chaser_existential="at_capture"`` pays the chasers' existential penalty as one sum at the end instead of
   -w1/T_max every step: nothing per step, and a capture (or a runner driven into a wall) also earns the step
   penalties the episode no longer needs, w1/T_max per remaining step. Every chaser return is then its
-  per-step return plus w1, whatever happens: the same task. Why: per step, a chaser's return hangs on when the
-  runner reaches its target (charged the remaining penalties then, or paid to let it reach early under the
-  literal rule), which a chaser cannot see, so its value cannot be learnt and the capture signal drowns in
-  that noise. ``"per_step"`` is the paper's.
+  per-step return plus w1, whatever happens: the same task. Why: per step, a chaser's return also hangs on
+  when the runner reaches its target (charged the remaining penalties then, or paid to let it reach early
+  under the literal rule), which a chaser cannot see; paid at a capture, that part of the return is gone.
+  ``"per_step"`` is the paper's.
 - ``judge="distance"`` (the flights' rule, `flight-geometry`): a capture is also a chaser within
   ``capture_distance`` (0.35 m) of the runner, an arrival also the runner within ``arrival_distance`` (0.20 m)
   of the target's centre, beside the contacts (``judge="contact"``, the default).
