@@ -98,6 +98,16 @@ def phase_rows(run: RunDirectory) -> list[dict]:
     return rows
 
 
+def markdown_table(rows: list[dict]) -> str:
+    """``rows`` (dicts with the same keys) as a Markdown table; "" for none."""
+    if not rows:
+        return ""
+    header = list(rows[0])
+    lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    lines += ["| " + " | ".join(str(row[k]) for k in header) + " |" for row in rows]
+    return "\n".join(lines)
+
+
 def _markdown(run: RunDirectory) -> str:
     manifest, recipe = run.manifest, run.recipe
     rows = phase_rows(run)
@@ -108,11 +118,7 @@ def _markdown(run: RunDirectory) -> str:
              f" (eta {recipe.schedule.eta}, k_max {recipe.schedule.k_max})",
              f"- success rates over {recipe.schedule.eval_episodes} deterministic episodes on "
              f"`{recipe.schedule.eval_scenario}` (S0: the runner alone on `random`)", ""]
-    if rows:
-        header = list(rows[0])
-        lines += ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
-        lines += ["| " + " | ".join(str(row[k]) for k in header) + " |" for row in rows]
-    lines += ["", f"![mean reward per phase]({FIGURES['reward']})", "",
+    lines += [markdown_table(rows), "", f"![mean reward per phase]({FIGURES['reward']})", "",
               f"![steps per episode per phase]({FIGURES['steps']})", "",
               f"![success rates per phase]({FIGURES['success']})", ""]
     return "\n".join(lines)

@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-SUBCOMMANDS = ("demo", "view", "eval", "report", "train", "bench", "calibrate", "released", "fly", "twin")
+SUBCOMMANDS = ("demo", "view", "eval", "report", "train", "ship", "bench", "calibrate", "released", "fly", "twin")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -3,6 +3,7 @@ directory, policies that fly in `eval`; a run killed with SIGKILL resumes to the
 Ctrl-C stop a learning phase with a checkpoint."""
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -12,8 +13,10 @@ import pytest
 
 from pb_pursuit.eval import evaluate
 from pb_pursuit.policies import load
+from pb_pursuit.training.report import FIGURES
 from pb_pursuit.training.run_dir import RunDirectory, load_episodes
 from pb_pursuit.training.schedule import train
+from pb_pursuit.training.ship import ship
 
 PHASES = ["S0", "S0+", "S1"]
 
@@ -146,3 +149,35 @@ def test_a_recurrent_fixed_schedule_trains_and_its_lstm_policies_fly(tmp_path):
     result = evaluate(str(run.root / "runner.onnx"), str(run.root / "chaser.onnx"), episodes=2, history=3,
                       max_steps=40)
     assert sum(result["counts"].values()) == 2
+
+
+def test_a_shipped_run_loads_by_name_with_its_card(smoke_run, tmp_path):
+    folder = ship(smoke_run.root, "ams", destination=tmp_path, episodes=3)
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        ["README.md", "manifest.json", "runner.onnx", "chaser.onnx", *FIGURES.values()])
+    assert (folder / "chaser.onnx").read_bytes() == (smoke_run.root / "chaser.onnx").read_bytes()
+    card = (folder / "README.md").read_text()
+    assert "The schedule ended: k_max." in card and f"`{smoke_run.manifest['commit']}`" in card
+    for opponent in ("random", "pid", "straight", "apf"):
+        assert f"| {opponent} | 3 |" in card  # each policy against each baseline of its role
+    policy = load(str(folder / "runner.onnx"), role="runner")
+    assert policy.velocities and policy.n_chasers == 2
+    again = ship(smoke_run.root, "ams", destination=tmp_path, episodes=1)  # shipping again replaces it whole
+    assert again == folder and "| pid | 1 |" in (folder / "README.md").read_text()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ams"]
+
+
+def test_shipping_refuses_an_unfinished_run_unless_asked(smoke_run, tmp_path):
+    manifest = json.loads((smoke_run.root / "manifest.json").read_text())
+    unfinished = tmp_path / "run"
+    shutil.copytree(smoke_run.root, unfinished)
+    manifest.update(finished=False, stop=None)
+    (unfinished / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match="has not finished its schedule .*--unfinished"):
+        ship(unfinished, "ams", destination=tmp_path / "policies", episodes=1)
+    assert not (tmp_path / "policies" / "ams").exists()
+    with pytest.raises(ValueError, match="name must be one of"):
+        ship(unfinished, "../evil", destination=tmp_path / "policies", episodes=1)
+    folder = ship(unfinished, "ppo", destination=tmp_path / "policies", unfinished=True, episodes=1)
+    assert "**Not converged: a snapshot of a schedule still in progress** (last finished phase S1)" in \
+        (folder / "README.md").read_text()
