@@ -14,6 +14,10 @@ learn at once; here in turns of one rollout each, ``direct_steps``, with no stop
 PID chasers, and the two halves of CPC-TP). A team that has not trained yet is flown by
 ``schedule.opponents`` (a straight-flying runner, PID chasers).
 
+A run may take its cold start from another run (``cold_start_from``): S0 and S0+ are copied from it when the
+two recipes train S0 alike (the same game, shaping, PPO settings, seed and S0 budget), so that the baselines
+start from the AMS run's own S0 and differ from it only in what follows.
+
 Resuming: finished phases are read from the manifest and never trained again; the phase in progress continues
 from its last checkpoint; the evaluation and the stop rule then run as they would have.
 """
@@ -46,14 +50,18 @@ log = logging.getLogger(__name__)
 OTHER = {"runner": "chaser", "chaser": "runner"}
 
 
-def train(config=None, out=None, resume=None, progress=None, workers: int | None = None) -> RunDirectory:
+def train(config=None, out=None, resume=None, progress=None, workers: int | None = None,
+          cold_start_from=None) -> RunDirectory:
     """Run the recipe ``config`` (a name or YAML path) into the new directory ``out``, or continue the run
     in ``resume``; returns the run directory. ``progress(phase_name, steps_done, budget)`` hears of progress.
+    ``cold_start_from`` (a new run only) is a run whose S0 this one adopts instead of training its own.
     SIGTERM and Ctrl-C stop the run with a checkpoint of the phase that was learning (a second one at once,
     from the last checkpoint), and ``resume`` continues from it."""
     if (config is None) == (resume is None):
         raise ValueError("give either a recipe (config) and out, or resume=RUN_DIR")
     if resume is not None:
+        if cold_start_from is not None:
+            raise ValueError("cold_start_from goes with a new run; a resumed run keeps the cold start it had")
         return train_recipe(RunDirectory.open(resume).recipe, resume, True, progress, workers)
     if out is None:
         raise ValueError("out (the new run directory) is needed with a recipe")
@@ -61,12 +69,20 @@ def train(config=None, out=None, resume=None, progress=None, workers: int | None
     if recipe.sweep:
         raise ValueError(f"recipe {recipe.name!r} is a sweep of {recipe.sweep[0]}: run it with "
                          f"pb_pursuit.training.sweep.run_sweep (pb-pursuit train --config does)")
-    return train_recipe(recipe, out, False, progress, workers)
+    return train_recipe(recipe, out, False, progress, workers, cold_start_from)
 
 
-def train_recipe(recipe: Recipe, out, resume: bool = False, progress=None, workers: int | None = None):
+def train_recipe(recipe: Recipe, out, resume: bool = False, progress=None, workers: int | None = None,
+                 cold_start_from=None):
     """`train` for a checked `Recipe`: a new run in ``out``, or (``resume``) the continuation of the run there."""
-    run = RunDirectory.open(out) if resume else RunDirectory.create(out, recipe, environment=_environment(recipe))
+    if resume:
+        run = RunDirectory.open(out)
+    else:
+        source = None if cold_start_from is None else _cold_start_source(recipe, cold_start_from)
+        run = RunDirectory.create(out, recipe, environment=_environment(recipe))
+        if source is not None:
+            run.manifest["cold_start_from"] = str(source.root.resolve())
+            run.save_manifest()
     previous = {}
     if _main_thread():
         for signum in (signal.SIGTERM, signal.SIGINT):
@@ -85,6 +101,8 @@ def _schedule(run: RunDirectory, recipe: Recipe, progress, workers) -> None:
         return
     schedule, n_chasers = recipe.schedule, int(recipe.game_settings.get("n_chasers", 2))
     if schedule.cold_start_steps:
+        if run.manifest.get("cold_start_from"):
+            _adopt_cold_start(run, RunDirectory.open(run.manifest["cold_start_from"]))
         phase = Phase("S0", "runner", None, 0, schedule.cold_start_steps, stop_rule=False)
         _run_phase(run, recipe, phase, progress, workers, evaluate_in=("random", 0))
         _widen_cold_start(run, recipe, n_chasers)
@@ -202,6 +220,40 @@ def _widen_cold_start(run: RunDirectory, recipe: Recipe, n_chasers: int) -> None
               "policy": str((folder / "runner.onnx").relative_to(run.root))}
     _publish(run, Phase("S0+", "runner", None, n_chasers, 0, False), record)
     run.record(record)
+
+
+COLD_START_SECTIONS = ("game", "shaping", "ppo", "seed")  # what S0's training depends on, with its budget
+
+
+def _cold_start_source(recipe: Recipe, source_dir) -> RunDirectory:
+    """The run ``source_dir`` if its S0 is the one ``recipe`` would train: finished, with the same game,
+    shaping, PPO settings, seed, S0 budget and evaluation; ValueError naming what differs."""
+    source = RunDirectory.open(source_dir)
+    if not recipe.schedule.cold_start_steps:
+        raise ValueError(f"recipe {recipe.name!r} has no cold start (schedule.cold_start_steps is 0) to take "
+                         f"from {source.root}")
+    if source.finished("S0") is None:
+        raise ValueError(f"{source.root} has not finished its S0 yet; resume it first, or train this run's own")
+    mine, theirs = recipe.as_dict(), source.recipe.as_dict()
+    differences = [key for key in COLD_START_SECTIONS if mine[key] != theirs[key]]
+    differences += [f"schedule.{key}" for key in ("cold_start_steps", "eval_episodes")
+                    if mine["schedule"][key] != theirs["schedule"][key]]
+    if differences:
+        raise ValueError(f"the S0 of {source.root} (recipe {source.recipe.name!r}) is not the one recipe "
+                         f"{recipe.name!r} trains: they differ in {', '.join(differences)}")
+    return source
+
+
+def _adopt_cold_start(run: RunDirectory, source: RunDirectory) -> None:
+    """Copy S0 and S0+ (the phase folders, then their records) from ``source``; phases already copied stay."""
+    for name in ("S0", "S0+"):
+        record = source.finished(name)
+        if record is None or run.finished(name) is not None:
+            continue
+        shutil.rmtree(run.phase_dir(name), ignore_errors=True)  # a copy cut short by a kill
+        shutil.copytree(source.phase_dir(name), run.phase_dir(name), ignore=shutil.ignore_patterns("checkpoint"))
+        _publish(run, Phase(name, "runner", None, record["n_chasers"], 0, False), record)
+        run.record({**record, "copied_from": str(source.root)})
 
 
 def _environment(recipe: Recipe) -> dict:

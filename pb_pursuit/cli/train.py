@@ -18,6 +18,9 @@ def register(sub) -> None:
                                                            "ppo_vs_pid, cpc_tp) or a recipe YAML path")
     source.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
     parser.add_argument("--out", metavar="DIR", help="the new run directory (with --config; default runs/RECIPE)")
+    parser.add_argument("--cold-start-from", metavar="RUN", help="adopt the S0 of the run in RUN (trained by a "
+                                                                 "recipe with the same game, shaping, PPO "
+                                                                 "settings and seed) instead of training one")
     parser.add_argument("--workers", type=int, help="processes for the evaluations (default: every core); for a "
                                                     "sweep, the runs trained side by side (default 1)")
     parser.add_argument("--backend", default="local", choices=("local", "ray"), help="a sweep's runs on this "
@@ -66,6 +69,8 @@ def run(args) -> int:
     try:
         if args.resume is not None and args.out is not None:
             raise ValueError("--out goes with --config; a resumed run continues in its own directory")
+        if args.resume is not None and args.cold_start_from is not None:
+            raise ValueError("--cold-start-from goes with --config; a resumed run keeps the cold start it had")
         if args.workers is not None:
             check_count("--workers", args.workers, minimum=1, maximum=MAX_WORKERS)
         out = args.out
@@ -73,11 +78,13 @@ def run(args) -> int:
         if recipe is not None and out is None:
             out = str(Path("runs") / recipe.name)
         if (recipe is not None and recipe.sweep) or (args.resume and (Path(args.resume) / SWEEP).is_file()):
+            if args.cold_start_from is not None:
+                raise ValueError("--cold-start-from goes with one run, not with a sweep's runs")
             return _sweep(args, out)
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), _RateColumn(),
                       TimeRemainingColumn(), console=console, transient=True) as bar:
             directory = train(args.config, out=out, resume=args.resume, progress=_PhaseBars(bar),
-                              workers=args.workers)
+                              workers=args.workers, cold_start_from=args.cold_start_from)
     except KeyboardInterrupt:
         where = args.resume or out
         console.print(f"[yellow]stopped; continue with: pb-pursuit train --resume {where}[/yellow]")

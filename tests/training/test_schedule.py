@@ -181,3 +181,23 @@ def test_shipping_refuses_an_unfinished_run_unless_asked(smoke_run, tmp_path):
     folder = ship(unfinished, "ppo", destination=tmp_path / "policies", unfinished=True, episodes=1)
     assert "**Not converged: a snapshot of a schedule still in progress** (last finished phase S1)" in \
         (folder / "README.md").read_text()
+
+
+def test_a_run_adopts_another_run_s_cold_start(smoke_run, tmp_path):
+    root = tmp_path / "adopted"
+    adopted = train("smoke", out=root, cold_start_from=smoke_run.root)
+    phases = adopted.manifest["phases"]
+    assert [p["phase"] for p in phases] == PHASES and adopted.manifest["finished"]
+    for name in ("S0", "S0+"):  # the same records and policies, marked as copied; S0 was not trained again
+        record = adopted.finished(name)
+        assert record["copied_from"] == str(smoke_run.root)
+        assert {k: v for k, v in record.items() if k != "copied_from"} == smoke_run.finished(name)
+    assert (root / "phases/S0/runner.onnx").read_bytes() == (smoke_run.root / "phases/S0/runner.onnx").read_bytes()
+    assert adopted.finished("S1")["opponent"] == str(root / "phases/S0+/runner.onnx")  # S1 met the adopted S0+
+    other = tmp_path / "other.yaml"
+    other.write_text("extends: smoke\nname: other\nseed: 3\nshaping: {runner: 10.0}\n")
+    with pytest.raises(ValueError, match="differ in shaping, seed"):
+        train(str(other), out=tmp_path / "refused", cold_start_from=smoke_run.root)
+    assert not (tmp_path / "refused").exists()  # refused before anything was written
+    with pytest.raises(ValueError, match="goes with a new run"):
+        train(resume=root, cold_start_from=smoke_run.root)
