@@ -165,6 +165,10 @@ class ScheduleSettings:
     opponents: tuple = (("runner", "straight"), ("chaser", "pid"))  # who a team first meets with no trained rival
     k_max: int = 10
     eta: float = 0.1
+    # the eta test from phase S<min_phases> on; the paper's is 1. S1's chasers meet S0's runner, which has never
+    # seen a chaser: success rates that meet there are no equilibrium, and a schedule that stops there ships a
+    # runner that cannot evade. The paper recipe sets 2 (after the runner has trained against trained chasers).
+    min_phases: int = 1
     eval_episodes: int = 500
     eval_scenario: str = "paper-test"
     checkpoint_steps: int = 50_000
@@ -178,6 +182,10 @@ class ScheduleSettings:
         check_choice(f"{at}.first_team", self.first_team, ROLES)
         check_count(f"{at}.k_max", self.k_max, minimum=1, maximum=100)
         _number(f"{at}.eta", self.eta, 0, 1)
+        check_count(f"{at}.min_phases", self.min_phases, minimum=1, maximum=100)
+        if self.kind == "ams" and self.min_phases > self.k_max:
+            raise ValueError(f"{at}.min_phases ({self.min_phases}) must be at most k_max ({self.k_max}): the eta "
+                             f"test would never be applied")
         check_count(f"{at}.eval_episodes", self.eval_episodes, minimum=1)
         check_choice(f"{at}.eval_scenario", self.eval_scenario, ("random", "paper-test", "flight-geometry"))
         check_count(f"{at}.checkpoint_steps", self.checkpoint_steps, minimum=1)

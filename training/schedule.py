@@ -6,7 +6,7 @@
         train team_k against the other team frozen at its latest policy, warm-starting team_k's own,
             until its mean return plateaus (`pb_pursuit.training.stopping.plateaued`) or the phase budget
         evaluate sr_r and sr_c over ws test episodes (deterministic actions, fixed seeds)
-        stop when |sr_r - sr_c| <= eta (`pb_pursuit.training.stopping.converged`)
+        stop when |sr_r - sr_c| <= eta, from phase min_phases on (`pb_pursuit.training.stopping`)
 
 Recipes of the same machinery (``schedule.kind``): "ams" (above), "direct" (the paper's ablation: both teams
 learn at once; here in turns of one rollout each, ``direct_steps``, with no stop rule but the budget) and
@@ -44,7 +44,7 @@ from pb_pursuit.training.phase import (
 )
 from pb_pursuit.training.recipe import Recipe, load_recipe
 from pb_pursuit.training.run_dir import RunDirectory, commit, save_statistics
-from pb_pursuit.training.stopping import converged
+from pb_pursuit.training.stopping import schedule_converged
 
 log = logging.getLogger(__name__)
 OTHER = {"runner": "chaser", "chaser": "runner"}
@@ -117,7 +117,8 @@ def _schedule(run: RunDirectory, recipe: Recipe, progress, workers) -> None:
         evaluated = schedule.kind != "direct" or last_phase
         record = _run_phase(run, recipe, phase, progress, workers,
                             evaluate_in=(schedule.eval_scenario, n_chasers) if evaluated else None)
-        if schedule.kind == "ams" and converged(record["sr_runner"], record["sr_chaser"], schedule.eta):
+        if schedule.kind == "ams" and schedule_converged(k, record["sr_runner"], record["sr_chaser"], schedule.eta,
+                                                         schedule.min_phases):
             run.finish("converged")
             return
     run.finish("k_max" if schedule.kind == "ams" else "done")

@@ -5,7 +5,8 @@
   reached before them; the phase has plateaued when the recent best is not ``min_delta`` above the earlier
   one. It is applied only after ``min_episodes`` episodes (the paper: its first million episodes, l_sw = 1000).
 - The schedule ends when the teams' success rates meet: `converged` is |sr_r - sr_c| <= eta (the paper: 0.1),
-  or after k_max phases.
+  or after k_max phases. `schedule_converged` applies the test from phase ``min_phases`` on (the paper: from
+  S1; the paper recipe: from S2, see `pb_pursuit.training.recipe.ScheduleSettings`).
 """
 from __future__ import annotations
 
@@ -33,3 +34,8 @@ def plateaued(returns, window: int, min_episodes: int, min_delta: float) -> bool
 def converged(sr_runner: float, sr_chaser: float, eta: float) -> bool:
     """The Nash-equilibrium criterion of the paper: the two success rates within ``eta`` of each other."""
     return abs(sr_runner - sr_chaser) <= eta + 1e-9  # rates are ratios of counts: 0.55 - 0.45 > 0.1 in floats
+
+
+def schedule_converged(phase: int, sr_runner: float, sr_chaser: float, eta: float, min_phases: int) -> bool:
+    """`converged` after phase S``phase`` of the schedule, counted only from phase S``min_phases`` on."""
+    return phase >= min_phases and converged(sr_runner, sr_chaser, eta)

@@ -13,8 +13,9 @@ velocity part first. Every policy carries its contract as attributes: ``role``, 
 a policy in an env (`pb_pursuit.envs.pilots.Pilot`) refuses one whose role, chaser count or action width differ
 from the env's, and shows it observations built in its own frame, velocities and history. The scripted baselines of
 the paper read relative positions in each drone's yaw frame and command no yaw rate. Built in: "random", "pid"
-(chaser), "apf" (runner), "straight" (runner). Modules: `baselines`, `files` (ONNX exports and SB3 .zip models, and
-the metadata contract) and `released` (the adapter of the authors' released ML-Agents models).
+(chaser), "pursuit" (chaser: PID at four times the gain), "apf" (runner), "straight" (runner). Modules:
+`baselines`, `files` (ONNX exports and SB3 .zip models, and the metadata contract) and `released` (the adapter of
+the authors' released ML-Agents models).
 """
 from __future__ import annotations
 
@@ -31,14 +32,15 @@ from pb_pursuit.policies.baselines import (
     APFRunner,
     PIDChaser,
     Policy,
+    PursuitChaser,
     RandomPolicy,
     StraightRunner,
 )
 from pb_pursuit.policies.recurrent import RecurrentOnnxPolicy, recurrent_size
 from pb_pursuit.policies.released import ReleasedPolicy, is_ml_agents
 
-__all__ = ["BUILT_IN", "BUILT_IN_ROLES", "APFRunner", "PIDChaser", "Policy", "RandomPolicy", "ReleasedPolicy",
-           "StraightRunner", "load"]
+__all__ = ["BUILT_IN", "BUILT_IN_ROLES", "APFRunner", "PIDChaser", "Policy", "PursuitChaser", "RandomPolicy",
+           "ReleasedPolicy", "StraightRunner", "load"]
 
 
 FILE_SUFFIXES = (".onnx", ".zip")

@@ -63,6 +63,16 @@ class PIDChaser(Policy):
         return self.kp * obs[:, 3 * (self.n_chasers - 1):3 * self.n_chasers]
 
 
+class PursuitChaser(PIDChaser):
+    """The PID chaser at four times the paper's gain (kp = 8): every axis at full speed until the runner is
+    within 1/8 m along it. The paper's kp = 2 slows within 0.5 m of the runner, where the Tello-like response
+    lets the runner slip away; at kp = 8 the same law, with nothing learned, captures about as often as the
+    authors' released chasers (docs/policies.md). Not a paper baseline: a stronger scripted chaser to compare
+    learned chasers with, and the teacher the chaser phases are cloned from."""
+
+    kp = 8.0
+
+
 class StraightRunner(Policy):
     """Flies straight at the target at vmax, ignoring the chasers (the CPC-TP training opponent)."""
 
@@ -96,5 +106,7 @@ class APFRunner(Policy):
         return force
 
 
-BUILT_IN = {"random": RandomPolicy, "pid": PIDChaser, "apf": APFRunner, "straight": StraightRunner}
-BUILT_IN_ROLES = {"pid": ("chaser",), "apf": ("runner",), "straight": ("runner",), "random": ("runner", "chaser")}
+BUILT_IN = {"random": RandomPolicy, "pid": PIDChaser, "pursuit": PursuitChaser, "apf": APFRunner,
+            "straight": StraightRunner}
+BUILT_IN_ROLES = {"pid": ("chaser",), "pursuit": ("chaser",), "apf": ("runner",), "straight": ("runner",),
+                  "random": ("runner", "chaser")}

@@ -14,6 +14,7 @@ def test_shipped_recipes_load_and_extend_the_paper_recipe():
     assert (paper.ppo.clip_range, paper.ppo.gae_lambda, paper.ppo.gamma, paper.ppo.learning_rate) == (0.2, 0.95,
                                                                                                     0.99, 3e-4)
     assert (paper.schedule.eta, paper.schedule.k_max, paper.schedule.eval_episodes) == (0.1, 10, 500)
+    assert paper.schedule.min_phases == 2 and dict(paper.schedule.imitate) == {"chaser": "pursuit"}
     # quick overrides only what it names: the rest is the paper's
     assert quick.ppo.net_arch == (64, 64) and quick.ppo.clip_range == paper.ppo.clip_range
     assert quick.game_settings == paper.game_settings
@@ -39,6 +40,8 @@ def write(tmp_path, text, name="r.yaml"):
     ("name: x\nschedule: {k_max: true}\n", "schedule.k_max"),
     ("name: x\nschedule: {kind: fixed}\n", "schedule.phases"),
     ("name: x\nschedule: {imitate: pid}\n", "schedule.imitate"),
+    ("name: x\nschedule: {k_max: 2, min_phases: 3}\n", "schedule.min_phases"),
+    ("name: x\nschedule: {min_phases: 0}\n", "schedule.min_phases"),
     ("name: x\nschedule: {imitate: {chaser: released}}\n", "schedule.imitate.chaser"),
     ("name: x\nschedule: {imitate: {chasers: pid}}\n", "schedule.imitate key"),
     ("name: x\nschedule: {imitation_steps: 0}\n", "schedule.imitation_steps"),

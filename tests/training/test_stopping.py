@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from pb_pursuit.training.stopping import converged, plateaued, window_means
+from pb_pursuit.training.stopping import converged, plateaued, schedule_converged, window_means
 
 
 def test_window_means_are_the_running_means():
@@ -37,3 +37,9 @@ def test_never_before_min_episodes_or_two_windows():
                                                    (0.56, 0.44, 0.1, False), (0.9, 0.1, 0.1, False)])
 def test_the_eta_criterion(sr_r, sr_c, eta, met):
     assert converged(sr_r, sr_c, eta) is met
+
+
+def test_the_eta_criterion_counts_from_min_phases_on():
+    assert not schedule_converged(1, 0.5, 0.5, 0.1, min_phases=2)  # S1 meets S0's runner: no equilibrium yet
+    assert schedule_converged(2, 0.5, 0.5, 0.1, min_phases=2) and schedule_converged(1, 0.5, 0.5, 0.1, 1)
+    assert not schedule_converged(3, 0.7, 0.3, 0.1, min_phases=2)

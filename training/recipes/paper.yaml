@@ -5,6 +5,7 @@
 #   phase stop test   after 1M episodes, l_sw 1000   after 12,000 episodes, window 1000 episodes
 #   phase budget      not stated                     3M steps
 #   ws, eta, k_max    500, 0.1, 10                   500, 0.1, 10
+#   eta test from     S1                             S2 (S1 meets S0's runner, which has never seen a chaser)
 #
 # Where the paper's settings do not learn S0 here (docs/training.md has the measurements), the working choice
 # is set and the paper's value named beside it.
@@ -46,11 +47,13 @@ schedule:
   first_team: chaser
   k_max: 10
   eta: 0.1
+  min_phases: 2
   eval_episodes: 500
   eval_scenario: paper-test
   checkpoint_steps: 100000
-  imitate: {chaser: pid}    # the first chaser phase starts from a clone of the PID chaser; the paper's random
-  imitation_steps: 3000     # network hovered (4 captures in 100 test episodes after 1.6M steps, with gSDE)
+  imitate: {chaser: pursuit}  # the first chaser phase starts from a clone of the pursuit chaser (PID at kp 8);
+  imitation_steps: 3000     # the paper's random network hovered (4 captures in 100 test episodes after 1.6M
+                            # steps, with gSDE), and a clone of the paper's PID (kp 2) did not improve on it
 phase:
   max_steps: 3000000
   min_episodes: 12000       # 2000 and 6000 ended chaser phases at 819k and 881k steps, the chasers still hovering

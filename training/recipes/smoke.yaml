@@ -16,6 +16,7 @@ schedule:
   imitation_steps: 20
   cold_start_steps: 512
   k_max: 1
+  min_phases: 1
   eval_episodes: 4
   eval_scenario: random
   checkpoint_steps: 256
