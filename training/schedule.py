@@ -11,8 +11,9 @@
 Recipes of the same machinery (``schedule.kind``): "ams" (above), "direct" (the paper's ablation: both teams
 learn at once; here in turns of one rollout each, ``direct_steps``, with no stop rule but the budget) and
 "fixed" (a listed sequence of phases against named opponents: the "PPO" baseline, a runner trained once against
-PID chasers, and the two halves of CPC-TP). A team that has not trained yet is flown by
-``schedule.opponents`` (a straight-flying runner, PID chasers).
+PID chasers, and the two halves of CPC-TP; each phase ends by the AMS phases' plateau rule or its budget, so
+that a baseline trains as long as its learning lasts, by the same measure). A team that has not trained yet is
+flown by ``schedule.opponents`` (a straight-flying runner, PID chasers).
 
 A run may take its cold start from another run (``cold_start_from``): S0 and S0+ are copied from it when the
 two recipes train S0 alike (the same game, shaping, PPO settings, seed and S0 budget), so that the baselines
@@ -111,7 +112,7 @@ def _schedule(run: RunDirectory, recipe: Recipe, progress, workers) -> None:
         budget = schedule.direct_steps or recipe.ppo.rollout
     for k, (team, opponent, last_phase) in enumerate(_phases(run, recipe), start=1):
         previous = run.last_of(team)
-        phase = Phase(f"S{k}", team, opponent, n_chasers, budget, stop_rule=schedule.kind == "ams",
+        phase = Phase(f"S{k}", team, opponent, n_chasers, budget, stop_rule=schedule.kind != "direct",
                       warm_from=None if previous is None else str(Path(previous["policy"]).parent))
         # a "direct" run's turns are short: only its last is evaluated
         evaluated = schedule.kind != "direct" or last_phase
