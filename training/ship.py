@@ -33,7 +33,8 @@ EVAL_SEED = 20_000_000  # apart from the schedule's own evaluation seeds
 def ship(run_dir, name: str, destination=None, unfinished: bool = False, episodes: int = 500,
          workers: int = 1, progress=None) -> Path:
     """Ship the latest policies of the run in ``run_dir`` as ``name`` (one of `SHIPPED_POLICIES`) into
-    ``destination`` (default: this package's ``training/policies``); returns the policy folder.
+    ``destination`` (default: this package's ``training/policies``); returns the policy folder. The run's
+    report and curves are redrawn first, from its own records.
 
     A run that has not finished its schedule is refused unless ``unfinished``, and its card then says so in its
     first lines. Each policy is evaluated over ``episodes`` paper-test episodes against each of its role's
@@ -96,7 +97,7 @@ def model_card(run: RunDirectory, name: str, roles: list[str], evaluations: list
     wall_h = sum(p["wall_s"] for p in phases) / 3600
     commits = sorted({p.get("commit", manifest["commit"]) for p in phases} | {manifest["commit"]})
     status = _status(run)
-    lines = [f"# `{name}`: {', '.join(roles)} policy" + ("" if len(roles) == 1 else "ies"), "",
+    lines = [f"# `{name}`: the {' and '.join(roles)} {'policy' if len(roles) == 1 else 'policies'}", "",
              status, "",
              f"Load it with `pb_pursuit.policies.load({name!r}, role=...)`, or fly it with "
              f"`pb-pursuit eval --runner {name} ...`. Each ONNX file carries its contract (role, number of "

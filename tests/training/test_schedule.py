@@ -157,6 +157,7 @@ def test_a_shipped_run_loads_by_name_with_its_card(smoke_run, tmp_path):
         ["README.md", "manifest.json", "runner.onnx", "chaser.onnx", *FIGURES.values()])
     assert (folder / "chaser.onnx").read_bytes() == (smoke_run.root / "chaser.onnx").read_bytes()
     card = (folder / "README.md").read_text()
+    assert card.startswith("# `ams`: the runner and chaser policies\n")
     assert "The schedule ended: k_max." in card and f"`{smoke_run.manifest['commit']}`" in card
     for opponent in ("random", "pid", "straight", "apf"):
         assert f"| {opponent} | 3 |" in card  # each policy against each baseline of its role
