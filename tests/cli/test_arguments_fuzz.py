@@ -44,11 +44,15 @@ CONFIG = __import__("pathlib").Path(__file__).resolve().parents[2] / "sim2real" 
 
 @pytest.mark.parametrize("argv", [["eval", "--runner", "nope", "--chasers", "pid"], ["train", "--config", "papr"],
                                   ["train", "--resume", "nowhere"], ["calibrate", "missing.csv"],
-                                  ["fly", "--config", "missing.yaml"], ["bench", "--drones", "1"]])
+                                  ["fly", "--config", "missing.yaml"], ["bench", "--drones", "1"],
+                                  ["ship", "nowhere", "ams"],
+                                  ["train", "--config", "smoke", "--cold-start-from", "nowhere"],
+                                  ["train", "--resume", "nowhere", "--cold-start-from", "nowhere"]])
 def test_bad_names_and_paths_are_refused_with_status_2(tmp_path, monkeypatch, capsys, argv):
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 2
     assert capsys.readouterr().err.strip()
+    assert not list(tmp_path.iterdir())  # nothing written
 
 
 @pytest.mark.parametrize("argv", [["eval", "--runner", "apf", "--chasers", "pid", "--seed", str(2**40)],
