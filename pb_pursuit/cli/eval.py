@@ -12,7 +12,8 @@ from pb_pursuit.common.vocabulary import DYNAMICS, SCENARIO_NAMES
 def register(sub) -> None:
     parser = sub.add_parser("eval", help="a runner policy against a chaser policy over seeded episodes: success "
                                          "rate with its 95% interval, outcomes, steps")
-    parser.add_argument("--runner", required=True, help="runner policy: a built-in, a .onnx or .zip path, "
+    parser.add_argument("--runner", required=True, help="runner policy: a built-in, a shipped policy (ams, "
+                                                        "ppo, direct, cpc-tp), a .onnx or .zip path, "
                                                         "mlagents:PATH, or 'released'")
     parser.add_argument("--chasers", required=True, help="chaser policy, the same forms")
     parser.add_argument("--episodes", type=int, default=100)

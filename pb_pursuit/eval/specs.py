@@ -1,9 +1,11 @@
-"""Policy specs on the command line and in `evaluate`: a built-in name, a ``.onnx`` or ``.zip`` path, an
-ML-Agents file as ``mlagents:PATH``, or ``released``, the authors' released model of the role."""
+"""Policy specs on the command line and in `evaluate`: a built-in name, a shipped trained policy's name (``ams``,
+``ppo``, ``direct``, ``cpc-tp``), a ``.onnx`` or ``.zip`` path, an ML-Agents file as ``mlagents:PATH``, or
+``released``, the authors' released model of the role."""
 from __future__ import annotations
 
 from pathlib import Path
 
+from pb_pursuit.common.assets import SHIPPED_POLICIES, shipped_policy_path
 from pb_pursuit.policies import BUILT_IN, FILE_SUFFIXES
 from pb_pursuit.policies.released import find_released, is_ml_agents
 
@@ -20,12 +22,15 @@ def policy_spec(spec: str, role: str) -> str:
         return spec
     if spec == RELEASED:
         return str(find_released(role))
+    if spec in SHIPPED_POLICIES:
+        return str(shipped_policy_path(spec, role))
     path = Path(spec[len(MLAGENTS_PREFIX):] if spec.startswith(MLAGENTS_PREFIX) else spec)
     if spec.startswith(MLAGENTS_PREFIX) and path.suffix.lower() != ".onnx":
         raise ValueError(f"{spec!r}: an ML-Agents model is an .onnx file")
     if path.suffix.lower() not in FILE_SUFFIXES:
-        raise ValueError(f"unknown policy {spec!r}; accepted: a built-in {sorted(BUILT_IN)}, {RELEASED!r} (the "
-                         f"authors' released model), {MLAGENTS_PREFIX}PATH.onnx, or a path to a .onnx or .zip file")
+        raise ValueError(f"unknown policy {spec!r}; accepted: a built-in {sorted(BUILT_IN)}, a shipped policy "
+                         f"{list(SHIPPED_POLICIES)}, {RELEASED!r} (the authors' released model), "
+                         f"{MLAGENTS_PREFIX}PATH.onnx, or a path to a .onnx or .zip file")
     if not path.is_file():
         raise FileNotFoundError(f"policy file {path} does not exist")
     if spec.startswith(MLAGENTS_PREFIX):

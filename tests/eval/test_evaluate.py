@@ -89,3 +89,15 @@ def test_the_released_models_by_name_and_as_mlagents_paths(tmp_path):
     assert by_name["per_episode"] == by_path["per_episode"]
     with pytest.raises(ValueError, match="released runner observes exactly two chasers|n_chasers must be 2"):
         evaluate("released", "pid", episodes=1, n_chasers=3)
+
+
+def test_a_shipped_policy_name_is_a_spec_and_a_missing_one_says_so(monkeypatch, tmp_path):
+    import pb_pursuit.common.assets as assets
+    from pb_pursuit.eval.specs import policy_spec
+
+    monkeypatch.setattr(assets.resources, "files", lambda package: tmp_path)  # an install with one shipped policy
+    (tmp_path / "policies" / "ppo").mkdir(parents=True)
+    (tmp_path / "policies" / "ppo" / "runner.onnx").write_bytes(b"")
+    assert policy_spec("ppo", "runner") == str(tmp_path / "policies" / "ppo" / "runner.onnx")
+    with pytest.raises(FileNotFoundError, match="no shipped 'ppo' chaser policy in this install"):
+        policy_spec("ppo", "chaser")
