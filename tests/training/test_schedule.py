@@ -11,6 +11,7 @@ import time
 
 import pytest
 
+from pb_pursuit.cli import main
 from pb_pursuit.eval import evaluate
 from pb_pursuit.policies import load
 from pb_pursuit.training.report import FIGURES
@@ -163,8 +164,9 @@ def test_a_shipped_run_loads_by_name_with_its_card(smoke_run, tmp_path):
         assert f"| {opponent} | 3 |" in card  # each policy against each baseline of its role
     policy = load(str(folder / "runner.onnx"), role="runner")
     assert policy.velocities and policy.n_chasers == 2
-    again = ship(smoke_run.root, "ams", destination=tmp_path, episodes=1)  # shipping again replaces it whole
-    assert again == folder and "| pid | 1 |" in (folder / "README.md").read_text()
+    # shipping again, from the command line, replaces it whole
+    assert main(["ship", str(smoke_run.root), "ams", "--out", str(tmp_path), "--episodes", "1"]) == 0
+    assert "| pid | 1 |" in (folder / "README.md").read_text()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ams"]
 
 
