@@ -28,6 +28,7 @@ from pb_pursuit.training.run_dir import (
     save_statistics,
 )
 from pb_pursuit.training.stopping import plateaued
+from pb_pursuit.training.validation import Validator
 
 log = logging.getLogger(__name__)
 MODEL, STATISTICS, PROGRESS, EPISODES = "model.zip", "normalization.npz", "progress.json", "episodes.npz"
@@ -55,22 +56,29 @@ class Phase:
     budget: int  # env steps at most
     stop_rule: bool  # whether the plateau rule may end it before its budget
     warm_from: str | None = None  # the phase directory of the team's last policy
+    select_best: bool = False  # hand on the policy that did best on the validation episodes, not the last
 
 
 class _PhaseCallback(BaseCallback):
     """Collects the finished episodes, saves a checkpoint every ``every`` steps and stops the phase when
     its rule says so; ``on_progress(steps)`` is told as steps go by."""
 
-    def __init__(self, save, recipe: Recipe, phase: Phase, episodes: dict, every: int, on_progress=None):
+    def __init__(self, save, recipe: Recipe, phase: Phase, episodes: dict, every: int, on_progress=None,
+                 validate=None, validations: list | None = None):
         super().__init__()
         self.save, self.rule, self.phase = save, recipe.phase, phase
         self.episodes, self.every, self.on_progress = episodes, every, on_progress
-        self.next_save = None
+        self.validate, self.validations = validate, validations if validations is not None else []
+        self.next_save = self.next_validation = None
         self.stopped_by_rule = False  # set at a rollout's end: the next rollout's first step stops the phase
 
     def _on_training_start(self):
         self.next_save = self.num_timesteps + self.every
         self._reported = self.num_timesteps
+        if self.validate is not None:
+            if not self.validations:  # the policy the phase starts from
+                self.validate()
+            self.next_validation = self.validations[-1][0] + self.rule.validate_every
 
     def _on_step(self) -> bool:
         if self.stopped_by_rule or _stop.is_set():
@@ -87,6 +95,9 @@ class _PhaseCallback(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
+        if self.validate is not None and self.num_timesteps >= self.next_validation:
+            self.validate()
+            self.next_validation = self.num_timesteps + self.rule.validate_every
         if self.num_timesteps >= self.next_save:
             self.save()
             self.next_save = self.num_timesteps + self.every
@@ -105,15 +116,26 @@ def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_p
     try:
         model, venv = _learner(run, recipe, phase, venv, checkpoint if progress else None, seed)
         episodes = progress["episodes"] if progress else {"returns": [], "lengths": [], "outcomes": []}
+        validations = progress.get("validations", []) if progress else []
         wall_before = progress["wall_s"] if progress else 0.0
         started = time.monotonic()
+        validator = Validator(recipe, phase, checkpoint, contract) if phase.select_best else None
 
         def save():
             _save_learner(checkpoint, model, venv, contract)
             write_json(checkpoint / PROGRESS, {"steps": int(model.num_timesteps), "episodes": episodes,
+                                               "validations": validations,
                                                "wall_s": wall_before + time.monotonic() - started})
 
-        callback = _PhaseCallback(save, recipe, phase, episodes, recipe.schedule.checkpoint_steps, on_progress)
+        def validate():
+            steps = int(model.num_timesteps)
+            score = validator.score(model, venv)
+            validations.append([steps, round(score, 4)])
+            kept = validator.offer(model, venv, steps, score, _save_learner)
+            log.info("phase %s: validation at %d steps: %.3f%s", phase.name, steps, score, " (best)" if kept else "")
+
+        callback = _PhaseCallback(save, recipe, phase, episodes, recipe.schedule.checkpoint_steps, on_progress,
+                                  validate if validator else None, validations)
         remaining = phase.budget - int(model.num_timesteps)
         if remaining > 0:
             _learning.set()
@@ -126,9 +148,14 @@ def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_p
                 _stop.clear()
                 save()
                 raise KeyboardInterrupt(f"{phase.name} stopped at step {model.num_timesteps}, checkpoint saved")
+        if validator is not None and (not validations or validations[-1][0] != int(model.num_timesteps)):
+            validate()  # the last policy, scored like the others
         wall = wall_before + time.monotonic() - started
         _save_learner(folder, model, venv, contract)
         ppo.export_policy(model, folder / f"{phase.team}.onnx", team_envs.statistics_of(venv), **contract)
+        selected = None if validator is None else validator.best()
+        if selected is not None and selected["steps"] != int(model.num_timesteps):
+            validator.hand_on(folder, (MODEL, STATISTICS))
         save_episodes(folder / EPISODES, **episodes)
     finally:
         venv.close()
@@ -137,7 +164,8 @@ def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_p
             "steps": steps, "episodes": len(episodes["returns"]), "wall_s": round(wall, 1),
             "steps_per_s": round(steps / wall, 1) if wall > 0 else None,
             "stop": "plateau" if callback.stopped_by_rule else "budget",
-            "policy": str((folder / f"{phase.team}.onnx").relative_to(run.root))}
+            "policy": str((folder / f"{phase.team}.onnx").relative_to(run.root)),
+            **({} if validator is None else {"validations": validations, "selected": selected})}
 
 
 def _team_venv(recipe, phase: Phase, seed: int):

@@ -142,18 +142,29 @@ class PPOSettings:
 class PhaseRule:
     """A phase ends at ``max_steps``, or once it has run ``min_episodes`` and the mean return over a window of
     ``window`` episodes has not risen by ``min_delta`` above its best earlier value within the last ``window``
-    episodes (`pb_pursuit.training.stopping.plateaued`)."""
+    episodes (`pb_pursuit.training.stopping.plateaued`).
+
+    ``select`` says which of its policies a phase against an opponent hands on: "last" (the paper's) or "best",
+    the one that did best on ``validate_episodes`` fixed validation episodes against the frozen opponent,
+    measured at the start and every ``validate_every`` steps and at the end (`pb_pursuit.training.validation`).
+    """
 
     max_steps: int = 2_000_000
     min_episodes: int = 2000
     window: int = 1000
     min_delta: float = 50.0
+    select: str = "last"
+    validate_every: int = 200_000
+    validate_episodes: int = 100
 
     def check(self, at):
         check_count(f"{at}.max_steps", self.max_steps, minimum=1)
         check_count(f"{at}.min_episodes", self.min_episodes, minimum=1)
         check_count(f"{at}.window", self.window, minimum=1)
         _number(f"{at}.min_delta", self.min_delta, 0)
+        check_choice(f"{at}.select", self.select, ("last", "best"))
+        check_count(f"{at}.validate_every", self.validate_every, minimum=1)
+        check_count(f"{at}.validate_episodes", self.validate_episodes, minimum=1)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -46,6 +46,7 @@ from pb_pursuit.training.phase import (
 from pb_pursuit.training.recipe import Recipe, load_recipe
 from pb_pursuit.training.run_dir import RunDirectory, commit, save_statistics
 from pb_pursuit.training.stopping import schedule_converged
+from pb_pursuit.training.validation import evaluation_game
 
 log = logging.getLogger(__name__)
 OTHER = {"runner": "chaser", "chaser": "runner"}
@@ -113,7 +114,8 @@ def _schedule(run: RunDirectory, recipe: Recipe, progress, workers) -> None:
     for k, (team, opponent, last_phase) in enumerate(_phases(run, recipe), start=1):
         previous = run.last_of(team)
         phase = Phase(f"S{k}", team, opponent, n_chasers, budget, stop_rule=schedule.kind != "direct",
-                      warm_from=None if previous is None else str(Path(previous["policy"]).parent))
+                      warm_from=None if previous is None else str(Path(previous["policy"]).parent),
+                      select_best=recipe.phase.select == "best" and schedule.kind != "direct")
         # a "direct" run's turns are short: only its last is evaluated
         evaluated = schedule.kind != "direct" or last_phase
         record = _run_phase(run, recipe, phase, progress, workers,
@@ -175,8 +177,7 @@ def _evaluate(run, recipe, record, scenario, n_chasers, workers) -> dict:
     policies[other] = _latest_policy(run, other) or recipe.schedule.opponent(record["team"])
     if n_chasers == 0:
         policies["chaser"] = "random"
-    game = {k: v for k, v in recipe.game_settings.items() if k not in ("n_chasers", "scenario")}
-    dynamics = game.pop("dynamics", "tello")
+    dynamics, game = evaluation_game(recipe)
     result = evaluate(policies["runner"], policies["chaser"], recipe.schedule.eval_episodes, scenario=scenario,
                       n_chasers=n_chasers, dynamics=dynamics, seed=10_000_000, workers=workers or
                       team_envs.worker_count(recipe.schedule.eval_episodes), **game)

@@ -42,6 +42,8 @@ def write(tmp_path, text, name="r.yaml"):
     ("name: x\nschedule: {imitate: pid}\n", "schedule.imitate"),
     ("name: x\nschedule: {k_max: 2, min_phases: 3}\n", "schedule.min_phases"),
     ("name: x\nschedule: {min_phases: 0}\n", "schedule.min_phases"),
+    ("name: x\nphase: {select: first}\n", "phase.select"),
+    ("name: x\nphase: {validate_episodes: 0}\n", "phase.validate_episodes"),
     ("name: x\nschedule: {imitate: {chaser: released}}\n", "schedule.imitate.chaser"),
     ("name: x\nschedule: {imitate: {chasers: pid}}\n", "schedule.imitate key"),
     ("name: x\nschedule: {imitation_steps: 0}\n", "schedule.imitation_steps"),

@@ -41,6 +41,9 @@ def test_the_smoke_run_trains_s0_then_the_chasers(smoke_run):
         assert record["eval"]["episodes"] == recipe.schedule.eval_episodes
     assert manifest["finished"] and manifest["stop"] == "k_max"
     assert s1["commit"] and s1["commit"] != "unknown"  # which code trained the phase
+    # the chasers were validated at the start, every 512 steps and at the end, and the best was handed on
+    assert [steps for steps, _ in s1["validations"]] == [0, 512, 1024]
+    assert s1["selected"]["score"] == max(score for _, score in s1["validations"])
     assert manifest["environment"]["velocities"] is True and manifest["environment"]["dynamics"] == "tello"
     episodes = load_episodes(smoke_run.phase_dir("S1") / "episodes.npz")
     assert len(episodes["returns"]) == s1["episodes"] > 0
@@ -204,3 +207,23 @@ def test_a_run_adopts_another_run_s_cold_start(smoke_run, tmp_path):
     assert not (tmp_path / "refused").exists()  # refused before anything was written
     with pytest.raises(ValueError, match="goes with a new run"):
         train(resume=root, cold_start_from=smoke_run.root)
+
+
+def test_a_phase_hands_on_its_best_validated_policy_not_its_last(tmp_path, monkeypatch):
+    from pb_pursuit.training.validation import Validator
+
+    exported, original = {}, Validator.score
+
+    def score(self, model, venv):  # the real export and evaluation, then a score that falls as the phase learns
+        original(self, model, venv)
+        steps = int(model.num_timesteps)
+        exported[steps] = (self.folder.parent / f"validating-{self.phase.team}.onnx").read_bytes()
+        return 1.0 - steps / 10_000
+
+    monkeypatch.setattr(Validator, "score", score)
+    run = train("smoke", out=tmp_path / "run")
+    s1 = run.finished("S1")
+    assert s1["selected"] == {"steps": 0, "score": 1.0} and sorted(exported) == [0, 512, 1024]
+    handed_on = (run.root / "phases/S1/chaser.onnx").read_bytes()
+    assert handed_on == exported[0] != exported[1024]  # the starting policy, though training went on
+    assert (run.root / "chaser.onnx").read_bytes() == handed_on

@@ -59,3 +59,6 @@ phase:
   min_episodes: 12000       # 2000 and 6000 ended chaser phases at 819k and 881k steps, the chasers still hovering
   window: 1000
   min_delta: 50.0
+  select: best              # the paper hands on a phase's last policy; this run's first chaser phase ended
+  validate_every: 200000    # weaker than the clone it started from (docs/training.md): keep the policy that did
+  validate_episodes: 100    # best on 100 validation episodes against the frozen opponent

@@ -24,3 +24,6 @@ phase:
   max_steps: 1024
   min_episodes: 10
   window: 5
+  select: best
+  validate_every: 512
+  validate_episodes: 2
