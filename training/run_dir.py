@@ -3,7 +3,8 @@
     RUN/manifest.json         the recipe, the commit, the env settings, the finished phases in order
     RUN/runner.onnx, chaser.onnx   each team's latest policy (raw observations in, normalised actions out)
     RUN/phases/S<k>/          a finished phase: model.zip (SB3), normalization.npz, <team>.onnx, episodes.npz
-    RUN/phases/S<k>/checkpoint/   the phase in progress: model.zip, normalization.npz, progress.json
+    RUN/phases/S<k>/checkpoint/   the phase in progress: model.zip, normalization.npz, progress.json, and
+                              best/, its best validated policy (`pb_pursuit.training.validation`)
     RUN/tensorboard/          SB3's TensorBoard logs
     RUN/report.md, *.png      the run's report (`pb_pursuit.training.report`)
 
