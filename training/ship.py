@@ -25,7 +25,8 @@ from pb_pursuit.training.report import FIGURES, markdown_table, phase_rows, writ
 from pb_pursuit.training.run_dir import MANIFEST, RunDirectory
 
 POLICIES = Path(__file__).resolve().parent / "policies"
-OPPONENTS = {"runner": ("random", "pid"), "chaser": ("straight", "apf")}  # the paper's baselines per role
+# the paper's baselines per role, and the runner against the stronger scripted chasers too
+OPPONENTS = {"runner": ("random", "pid", "pursuit"), "chaser": ("straight", "apf")}
 EVAL_SCENARIO = "paper-test"
 EVAL_SEED = 20_000_000  # apart from the schedule's own evaluation seeds
 

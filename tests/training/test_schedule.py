@@ -163,7 +163,7 @@ def test_a_shipped_run_loads_by_name_with_its_card(smoke_run, tmp_path):
     card = (folder / "README.md").read_text()
     assert card.startswith("# `ams`: the runner and chaser policies\n")
     assert "The schedule ended: k_max." in card and f"`{smoke_run.manifest['commit']}`" in card
-    for opponent in ("random", "pid", "straight", "apf"):
+    for opponent in ("random", "pid", "pursuit", "straight", "apf"):
         assert f"| {opponent} | 3 |" in card  # each policy against each baseline of its role
     policy = load(str(folder / "runner.onnx"), role="runner")
     assert policy.velocities and policy.n_chasers == 2
