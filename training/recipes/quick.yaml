@@ -20,3 +20,4 @@ phase:
   max_steps: 100000
   min_episodes: 400
   window: 200
+  validate_episodes: 50     # the phases are short: 50 episodes at the start and at the end of each
