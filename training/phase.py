@@ -2,7 +2,8 @@
 checkpoints every ``checkpoint_steps`` from which a stopped phase continues.
 
 `Phase` says what to train; `train_phase` does it and returns the phase's record for the manifest (steps,
-episodes, wall time, rate, why it stopped). The learner's files land in the phase's directory
+episodes, wall time, rate, why it stopped). With ``select_best`` the learner is validated as it goes and the
+phase hands on its best policy (`pb_pursuit.training.validation`). The learner's files land in the phase's directory
 (`pb_pursuit.training.run_dir`): the model, its observation statistics, its ONNX export and its episodes.
 """
 from __future__ import annotations

@@ -59,7 +59,8 @@ class Validator:
         return success if self.phase.team == "runner" else 1.0 - success
 
     def offer(self, model, venv, steps: int, score: float, save_learner) -> bool:
-        """Keep the learner as the best if ``score`` beats the best so far; whether it did."""
+        """Keep the learner (the policy `score` has just exported and scored ``score``) as the best if it beats the
+        best so far; whether it did."""
         best = self.best()
         if best is not None and score <= best["score"]:
             return False
