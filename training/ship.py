@@ -11,7 +11,7 @@ how they fly.
 The evaluations are what `pb-pursuit eval` measures with its defaults on paper-test (deterministic actions,
 seeded episodes), each shipped policy against the paper's scripted opponents, so a user can rerun every
 figure of the card with the command printed beside it. The folder is assembled under a temporary name and
-renamed into place, so a failed or interrupted ship leaves the previous policies as they were.
+renamed into place, so a ship that fails while it evaluates or copies leaves the previous policies as they were.
 """
 from __future__ import annotations
 
