@@ -55,7 +55,7 @@ def ship(run_dir, name: str, destination=None, unfinished: bool = False, episode
         for opponent in OPPONENTS[role]:
             if progress is not None:
                 progress(f"{name} {role} against {opponent}")
-            evaluations.append(_evaluate(run.root / f"{role}.onnx", role, opponent, episodes, workers))
+            evaluations.append(_evaluate(run.root / f"{role}.onnx", name, role, opponent, episodes, workers))
     root = Path(destination) if destination is not None else POLICIES
     folder, staging = root / name, root / f".{name}.staging"
     shutil.rmtree(staging, ignore_errors=True)
@@ -79,11 +79,12 @@ def _last_phase(run: RunDirectory) -> str:
     return phases[-1]["phase"] if phases else "none"
 
 
-def _evaluate(policy: Path, role: str, opponent: str, episodes: int, workers: int) -> dict:
+def _evaluate(policy: Path, name: str, role: str, opponent: str, episodes: int, workers: int) -> dict:
+    """``policy`` (shipped as ``name``) against ``opponent``; the row of the card, with the command that
+    reproduces it once shipped."""
     runner, chasers = (str(policy), opponent) if role == "runner" else (opponent, str(policy))
     result = evaluate(runner, chasers, episodes, scenario=EVAL_SCENARIO, seed=EVAL_SEED, workers=workers)
-    shown = {"runner": Path(runner).name if role == "runner" else runner,
-             "chasers": Path(chasers).name if role == "chaser" else chasers}
+    shown = {"runner": name if role == "runner" else runner, "chasers": name if role == "chaser" else chasers}
     return {"role": role, "opponent": opponent, "episodes": result["episodes"], "counts": result["counts"],
             "sr_runner": result["success_rate"], "interval": result["success_interval"],
             "command": f"pb-pursuit eval --runner {shown['runner']} --chasers {shown['chasers']} "
@@ -106,8 +107,7 @@ def model_card(run: RunDirectory, name: str, roles: list[str], evaluations: list
              "## How it was trained", "",
              f"- recipe `{recipe.name}` ({recipe.description}); the whole recipe is in `manifest.json`",
              f"- seed {recipe.seed}; commits {', '.join(f'`{c}`' for c in commits)}",
-             f"- {steps:,} env steps over {len(phases)} phases, {wall_h:.1f} h of training on the machine "
-             f"recorded in the manifest", "",
+             f"- {steps:,} env steps over {len(phases)} phases, {wall_h:.1f} h of training (wall time)", "",
              markdown_table(phase_rows(run)), "",
              f"![mean reward per phase]({FIGURES['reward']})", "",
              f"![steps per episode per phase]({FIGURES['steps']})", "",

@@ -1,4 +1,5 @@
-"""The shipped models: the target's AprilTag renders and decodes; a non-editable install finds its URDFs."""
+"""The shipped models: the target's AprilTag renders and decodes; a non-editable install finds its URDFs and
+its shipped trained policies."""
 import os
 import subprocess
 import sys
@@ -45,6 +46,9 @@ def test_non_editable_install_finds_its_urdfs(tmp_path):
         print(pb_pursuit.sim2real.__file__)
         print(urdf_path("tello.urdf"))
         print(urdf_path("target_box_tag36h11_0.png"))
+        from pb_pursuit.policies import load
+        ams = load("ams", role="runner")
+        print(ams.act(np.zeros((1, ams.obs_dim))).shape, load("ams", role="chaser").n_chasers)
         with Simulator(2) as sim:
             sim.step(np.zeros((2, 4)))
             print(round(TelloParams.from_urdf().hover_rpm), sim.state.t)
@@ -52,8 +56,9 @@ def test_non_editable_install_finds_its_urdfs(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(target))
     out = subprocess.run([sys.executable, "-c", script], check=True, capture_output=True, text=True,
                          cwd=tmp_path, env=env).stdout.split("\n")
-    lines = [line for line in out if line.strip()][-6:]
+    lines = [line for line in out if line.strip()][-7:]
     assert all(line.startswith(str(target)) for line in lines[:5]), lines
     assert lines[1].endswith("pb_pursuit/training/__init__.py") and lines[2].endswith("pb_pursuit/sim2real/__init__.py")
     assert not (target / "training").exists() and not (target / "sim2real").exists()  # nothing generic installed
-    assert lines[5].split() == ["15002", str(1 / 48)]
+    assert lines[5] == "(1, 4) 2"  # the shipped AMS policies load by name from the install
+    assert lines[6].split() == ["15002", str(1 / 48)]

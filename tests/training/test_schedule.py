@@ -165,6 +165,7 @@ def test_a_shipped_run_loads_by_name_with_its_card(smoke_run, tmp_path):
     assert "The schedule ended: k_max." in card and f"`{smoke_run.manifest['commit']}`" in card
     for opponent in ("random", "pid", "pursuit", "straight", "apf"):
         assert f"| {opponent} | 3 |" in card  # each policy against each baseline of its role
+    assert "`pb-pursuit eval --runner ams --chasers pid --episodes 3 --scenario paper-test" in card
     policy = load(str(folder / "runner.onnx"), role="runner")
     assert policy.velocities and policy.n_chasers == 2
     # shipping again, from the command line, replaces it whole
