@@ -67,8 +67,8 @@ class PursuitChaser(PIDChaser):
     """The PID chaser at four times the paper's gain (kp = 8): every axis at full speed until the runner is
     within 1/8 m along it. The paper's kp = 2 slows within 0.5 m of the runner, where the Tello-like response
     lets the runner slip away; at kp = 8 the same law, with nothing learned, captures about as often as the
-    authors' released chasers (docs/policies.md). Not a paper baseline: a stronger scripted chaser to compare
-    learned chasers with, and the teacher the chaser phases are cloned from."""
+    authors' released chasers (docs/training.md, docs/evaluation.md). Not a paper baseline: a stronger scripted
+    chaser to compare learned chasers with, and the teacher the chaser phases are cloned from."""
 
     kp = 8.0
 
