@@ -158,8 +158,9 @@ def _run_phase(run, recipe, phase: Phase, progress, workers, evaluate_in) -> dic
         if progress is not None:
             progress(phase.name, done[0], phase.budget)
 
+    code = commit()  # the code this process loaded: a run resumed on newer code says which code trained each phase
     record = train_phase(run, recipe, phase, recipe.seed, on_progress=advance)
-    record["commit"] = commit()  # a run resumed on newer code says which code trained each phase
+    record["commit"] = code
     if evaluate_in is None:
         record.update(sr_runner=None, sr_chaser=None)
     else:
