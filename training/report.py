@@ -57,8 +57,20 @@ def _phase_figure(run: RunDirectory, key: str, ylabel: str, title: str):
     return fig
 
 
+def evaluated_phases(run: RunDirectory) -> list[dict]:
+    """The records of the finished phases that were evaluated (S0+, S0's runner widened, is not a new one)."""
+    return [r for r in run.manifest["phases"] if r.get("sr_runner") is not None and r["stop"] != "widened"]
+
+
+def figure_links() -> list[str]:
+    """The Markdown lines that show the run's three figures (a report or a model card beside them)."""
+    return [f"![mean reward per phase]({FIGURES['reward']})", "",
+            f"![steps per episode per phase]({FIGURES['steps']})", "",
+            f"![success rates per phase]({FIGURES['success']})", ""]
+
+
 def _success_figure(run: RunDirectory):
-    records = [r for r in run.manifest["phases"] if r.get("sr_runner") is not None and r["stop"] != "widened"]
+    records = evaluated_phases(run)
     fig, ax = plt.subplots(figsize=(6, 3.5))
     names = [r["phase"] for r in records]
     ax.plot(names, [r["sr_runner"] for r in records], "o-", color=COLOURS["runner"], label="sr_r (runner)")
@@ -118,7 +130,5 @@ def _markdown(run: RunDirectory) -> str:
              f" (eta {recipe.schedule.eta}, k_max {recipe.schedule.k_max})",
              f"- success rates over {recipe.schedule.eval_episodes} deterministic episodes on "
              f"`{recipe.schedule.eval_scenario}` (S0: the runner alone on `random`)", ""]
-    lines += [markdown_table(rows), "", f"![mean reward per phase]({FIGURES['reward']})", "",
-              f"![steps per episode per phase]({FIGURES['steps']})", "",
-              f"![success rates per phase]({FIGURES['success']})", ""]
+    lines += [markdown_table(rows), "", *figure_links()]
     return "\n".join(lines)

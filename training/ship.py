@@ -21,7 +21,7 @@ from pathlib import Path
 from pb_pursuit.common.assets import SHIPPED_POLICIES
 from pb_pursuit.common.checks import check_choice
 from pb_pursuit.eval.evaluate import evaluate
-from pb_pursuit.training.report import FIGURES, markdown_table, phase_rows, write_report
+from pb_pursuit.training.report import FIGURES, evaluated_phases, figure_links, markdown_table, phase_rows, write_report
 from pb_pursuit.training.run_dir import MANIFEST, RunDirectory
 
 POLICIES = Path(__file__).resolve().parent / "policies"
@@ -109,9 +109,7 @@ def model_card(run: RunDirectory, name: str, roles: list[str], evaluations: list
              f"- seed {recipe.seed}; commits {', '.join(f'`{c}`' for c in commits)}",
              f"- {steps:,} env steps over {len(phases)} phases, {wall_h:.1f} h of training (wall time)", "",
              markdown_table(phase_rows(run)), "",
-             f"![mean reward per phase]({FIGURES['reward']})", "",
-             f"![steps per episode per phase]({FIGURES['steps']})", "",
-             f"![success rates per phase]({FIGURES['success']})", "",
+             *figure_links(),
              "## How it flies", "",
              f"Deterministic actions, {EVAL_SCENARIO}, the env defaults of `pb-pursuit eval`; sr_r is the runner's "
              f"success rate with its 95% interval.", ""]
@@ -126,7 +124,7 @@ def model_card(run: RunDirectory, name: str, roles: list[str], evaluations: list
 def _status(run: RunDirectory) -> str:
     """The card's first word on the schedule: converged, stopped at its phase limit, or still training."""
     manifest, schedule = run.manifest, run.recipe.schedule
-    evaluated = [p for p in manifest["phases"] if p.get("sr_runner") is not None and p["stop"] != "widened"]
+    evaluated = evaluated_phases(run)
     last = evaluated[-1] if evaluated else None
     gap = "" if last is None else (f" After {last['phase']}, sr_r {last['sr_runner']:.3f} and sr_c "
                                    f"{last['sr_chaser']:.3f} (|sr_r - sr_c| = "

@@ -69,8 +69,6 @@ def run(args) -> int:
     try:
         if args.resume is not None and args.out is not None:
             raise ValueError("--out goes with --config; a resumed run continues in its own directory")
-        if args.resume is not None and args.cold_start_from is not None:
-            raise ValueError("--cold-start-from goes with --config; a resumed run keeps the cold start it had")
         if args.workers is not None:
             check_count("--workers", args.workers, minimum=1, maximum=MAX_WORKERS)
         out = args.out
