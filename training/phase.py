@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecNormalize
 
 from pb_pursuit.common.atomic_write import write_json
 from pb_pursuit.policies.files import save_sb3
@@ -180,23 +181,27 @@ def _team_venv(recipe, phase: Phase, seed: int):
 def _learner(run, recipe, phase: Phase, venv, checkpoint: Path | None, seed: int):
     """The phase's learner and its (normalised) env: from the checkpoint, warm-started from the team's last
     phase (widened when the observation grew), or fresh (cloned from a scripted policy first when the recipe's
-    ``schedule.imitate`` names one for the team)."""
+    ``schedule.imitate`` names one for the team). With ``update_normalization: false`` the observation and
+    return statistics then stay as they are for the whole phase."""
     settings = recipe.ppo_for(phase.team)
     ppo.use_threads(settings)
     if checkpoint is not None:
-        venv = team_envs.normalized(venv, recipe, load_statistics(checkpoint / STATISTICS))
+        venv = team_envs.normalized(venv, recipe, load_statistics(checkpoint / STATISTICS),
+                                    training=settings.update_normalization)
         model = _load(settings, checkpoint / MODEL, venv)
-        return model, venv
-    if phase.warm_from is not None:
-        return warm_learner(recipe, run.root / phase.warm_from, venv, seed, str(run.root / "tensorboard"),
-                            team=phase.team)
-    venv = team_envs.normalized(venv, recipe)
-    model = ppo.build_model(settings, venv, seed, tensorboard_log=str(run.root / "tensorboard"))
-    teacher = dict(recipe.schedule.imitate).get(phase.team)
-    if teacher is not None:
-        fit = imitate(model, venv, teacher, phase.team, phase.n_chasers, recipe.game_settings,
-                      recipe.schedule.imitation_steps, seed)
-        log.info("phase %s: the %s starts from a clone of %r (%s)", phase.name, phase.team, teacher, fit)
+    elif phase.warm_from is not None:
+        model, venv = warm_learner(recipe, run.root / phase.warm_from, venv, seed, str(run.root / "tensorboard"),
+                                   team=phase.team)
+    else:
+        venv = team_envs.normalized(venv, recipe)
+        model = ppo.build_model(settings, venv, seed, tensorboard_log=str(run.root / "tensorboard"))
+        teacher = dict(recipe.schedule.imitate).get(phase.team)
+        if teacher is not None:
+            fit = imitate(model, venv, teacher, phase.team, phase.n_chasers, recipe.game_settings,
+                          recipe.schedule.imitation_steps, seed)
+            log.info("phase %s: the %s starts from a clone of %r (%s)", phase.name, phase.team, teacher, fit)
+        if isinstance(venv, VecNormalize):  # the clone's statistics are its teacher's rollouts'
+            venv.training = settings.update_normalization
     return model, venv
 
 
@@ -214,7 +219,7 @@ def warm_learner(recipe: Recipe, source: Path, venv, seed: int, tensorboard_log:
         index = ppo.input_index(old_width, new_width, int(recipe.game_settings.get("history", 1)), keep=3)
         if statistics is not None:
             statistics = ppo.widen_statistics(statistics, index, new_width)
-    venv = team_envs.normalized(venv, recipe, statistics)
+    venv = team_envs.normalized(venv, recipe, statistics, training=settings.update_normalization)
     model = ppo.build_model(settings, venv, seed, tensorboard_log=tensorboard_log)
     ppo.warm_start(model, previous.policy.state_dict(), index)
     return model, venv

@@ -96,6 +96,9 @@ class PPOSettings:
     use_sde: bool = False  # gSDE: exploration noise that is a function of the state, redrawn every sde_sample_freq
     sde_sample_freq: int = -1  # steps (-1: once a rollout), so that a laggy drone feels it (Raffin et al. 2021)
     normalize: bool = True
+    # whether VecNormalize's statistics keep following the rollouts (SB3's way) or stay as a phase found them:
+    # a clone's fitted inputs move when they follow the learner's own rollouts (docs/training.md)
+    update_normalization: bool = True
     recurrent: bool = False
     lstm_hidden: int = 128
     device: str = "cpu"
@@ -123,6 +126,7 @@ class PPOSettings:
             raise ValueError(f"{at}.sde_sample_freq must be -1 (once a rollout) or an integer >= 1, got "
                              f"{excerpt(self.sde_sample_freq)}")
         check_switch(f"{at}.normalize", self.normalize)
+        check_switch(f"{at}.update_normalization", self.update_normalization)
         check_switch(f"{at}.recurrent", self.recurrent)
         check_count(f"{at}.lstm_hidden", self.lstm_hidden, minimum=1, maximum=4096)
         check_choice(f"{at}.device", self.device, ("cpu", "cuda", "auto"))
@@ -374,6 +378,14 @@ def from_dict(data: dict, source: str = "") -> Recipe:
     if recurrent:
         raise ValueError(f"schedule.imitate: the {recurrent[0]}'s learner is recurrent (ppo.recurrent), and a "
                          f"recurrent learner cannot be cloned from a scripted policy; use imitate: {{}}")
+    held = [team for team in ROLES if not recipe.ppo_for(team).update_normalization
+            and team not in dict(recipe.schedule.imitate)]
+    if recipe.ppo.normalize and held:
+        section = "ppo_chaser" if held[0] == "chaser" and "update_normalization" in chaser else "ppo"
+        raise ValueError(f"{section}.update_normalization: false holds the {held[0]}'s observation statistics "
+                         f"where its first phase starts them, and only a clone (schedule.imitate: "
+                         f"{{{held[0]}: ...}}) starts with statistics of its own; a fresh learner would keep "
+                         f"empty ones. Set update_normalization: true, or clone the {held[0]}")
     recipe.variants()  # every run of a sweep is checked now, not when its turn comes
     return recipe
 

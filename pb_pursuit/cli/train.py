@@ -92,5 +92,7 @@ def run(args) -> int:
     paths = write_report(directory)
     manifest = directory.manifest
     console.print(results_table(f"{directory.recipe.name}: {manifest['stop']}", phase_rows(directory)))
-    console.print(f"run {directory.root}: runner.onnx, chaser.onnx, report {paths['report']}")
+    policies = [f"{role}.onnx" for role in ("runner", "chaser") if (directory.root / f"{role}.onnx").is_file()]
+    report = paths["report"]
+    console.print(f"run {directory.root}: {', '.join(policies + [f'report {report}'])}")
     return 0

@@ -1,5 +1,6 @@
 """The learner's set-up: torch threads by stage of PPO, and a team's first phase cloned from a scripted policy."""
 import gymnasium
+import pytest
 import numpy as np
 import torch
 from stable_baselines3 import PPO
@@ -64,3 +65,24 @@ def test_a_clone_of_the_pid_chaser_flies_like_it():
         assert np.mean(gaps) < 0.1 < fresh
     finally:
         venv.close()
+
+
+@pytest.mark.parametrize("update", [True, False])
+def test_a_clone_s_statistics_follow_the_rollouts_unless_held(tmp_path, update):
+    from pb_pursuit.training.phase import Phase, train_phase
+    from pb_pursuit.training.recipe import from_dict
+    from pb_pursuit.training.run_dir import RunDirectory, load_statistics
+
+    recipe = from_dict({"name": "held", "game": {"n_chasers": 2, "velocities": True, "max_steps": 100},
+                        "ppo": {"n_envs": 2, "n_steps": 64, "batch_size": 128, "n_epochs": 1, "net_arch": [16, 16]},
+                        "ppo_chaser": {"update_normalization": update},
+                        "schedule": {"imitate": {"chaser": "pid"}, "imitation_steps": 20, "checkpoint_steps": 128}})
+    run = RunDirectory.create(tmp_path / "run", recipe, {})
+    train_phase(run, recipe, Phase("S1", "chaser", "straight", 2, budget=256, stop_rule=False), seed=0)
+    statistics = load_statistics(run.phase_dir("S1") / "normalization.npz")
+    cloned = 4 + 20 * 4  # the observations of the clone's rollouts: 4 entries at the reset, then 20 steps of 4
+    if update:
+        assert statistics["count"] > cloned + 256
+    else:
+        assert statistics["count"] == pytest.approx(cloned, abs=1e-3)
+        assert statistics["ret_count"] == pytest.approx(20 * 4, abs=1e-3)

@@ -6,6 +6,8 @@ name: cpc_tp
 description: the CPC-TP baseline, LSTM policies over a 10-step history, chasers vs straight, runner vs PID
 game:
   history: 10
+ppo_chaser:
+  update_normalization: true  # a fresh LSTM chaser has no clone's statistics to hold
 ppo:
   recurrent: true
   lstm_hidden: 128

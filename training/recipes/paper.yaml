@@ -41,6 +41,10 @@ ppo:
   activation: silu          # the paper's text says sigmoid; its released models use swish (silu)
   log_std_init: -1.0        # SB3's default 0 (std 1 at vmax) crashes the runner into walls before it learns
   normalize: true
+ppo_chaser:
+  update_normalization: false  # SB3 keeps VecNormalize's statistics following the rollouts; the pursuit clone's
+                            # inputs then drift: the clone alone, its statistics after 100k steps of its own
+                            # rollouts, held the S0 runner to 33.5% instead of 50.5% (docs/training.md)
 schedule:
   kind: ams
   cold_start_steps: 1500000
