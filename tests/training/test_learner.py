@@ -1,7 +1,8 @@
-"""The learner's set-up: torch threads by stage of PPO, and a team's first phase cloned from a scripted policy."""
+"""The learner's set-up: torch threads by stage of PPO, a team's first phase cloned from a scripted policy, and whether
+its observation statistics follow the rollouts."""
 import gymnasium
-import pytest
 import numpy as np
+import pytest
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv
