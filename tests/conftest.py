@@ -84,3 +84,10 @@ def mutate_bytes():
         return bytes(raw)
 
     return mutate
+
+
+@pytest.fixture
+def unwrapped():
+    """Text without whitespace: what the CLI printed, whether rich broke its lines at a space or inside a long
+    path (which depends on the length of the temporary paths in it), compares with a message treated the same."""
+    return lambda text: "".join(text.split())

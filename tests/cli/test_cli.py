@@ -87,7 +87,7 @@ def test_the_command_line_offers_what_the_library_accepts():
     assert sorted(scenario.choices) == sorted(game.SCENARIOS)
 
 
-def test_bench_with_a_missing_floor_script_names_it(tmp_path, capsys):
+def test_bench_with_a_missing_floor_script_names_it(tmp_path, capsys, unwrapped):
     missing = tmp_path / "nope.py"
     assert main(["bench", "--floor", str(missing), "--repeats", "1"]) == 2
-    assert "nope.py does not exist" in capsys.readouterr().err.replace("\n", "")
+    assert unwrapped("nope.py does not exist") in unwrapped(capsys.readouterr().err)

@@ -178,12 +178,12 @@ def test_view_killed_mid_recording_leaves_a_temporary_that_its_next_run_removes(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["episode.mp4"]  # the stale temporary is gone
 
 
-def test_view_refuses_bad_options_before_flying(tmp_path, monkeypatch, capsys):
+def test_view_refuses_bad_options_before_flying(tmp_path, monkeypatch, capsys, unwrapped):
     assert main(["view", "--video", str(tmp_path / "out.avi")]) == 2
     assert "must be a path ending in .mp4" in capsys.readouterr().err
     assert main(["view", "--video", str(tmp_path / "out.mp4"), "--every", "0"]) == 2
     assert "every must be an integer >= 1" in capsys.readouterr().err
     monkeypatch.setitem(sys.modules, "cv2", None)  # as if OpenCV were not installed
     assert main(["view", "--video", str(tmp_path / "out.mp4")]) == 2
-    assert "pip install opencv-python-headless" in capsys.readouterr().err.replace("\n", "")
+    assert unwrapped("pip install opencv-python-headless") in unwrapped(capsys.readouterr().err)
     assert not list(tmp_path.iterdir())

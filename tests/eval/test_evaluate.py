@@ -67,18 +67,18 @@ def test_the_flight_geometry_and_both_dynamics_run(tmp_path):
     (["--runner", "apf", "--chasers", "pid", "--n-chasers", "3", "--scenario", "flight-geometry"],
      "n_chasers must be 2, got 3"),
 ])
-def test_bad_requests_exit_2_with_one_line_and_write_nothing(tmp_path, capsys, argv, message):
+def test_bad_requests_exit_2_with_one_line_and_write_nothing(tmp_path, capsys, unwrapped, argv, message):
     out = tmp_path / "eval.json"
     assert main(["eval", *argv, "--json", str(out)]) == 2
-    assert message in capsys.readouterr().err.replace("\n", "")
+    assert unwrapped(message) in unwrapped(capsys.readouterr().err)
     assert not out.exists()
 
 
-def test_an_output_under_a_file_is_refused_before_the_work(tmp_path, capsys):
+def test_an_output_under_a_file_is_refused_before_the_work(tmp_path, capsys, unwrapped):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     assert main(["eval", "--runner", "apf", "--chasers", "pid", "--json", str(blocker / "eval.json")]) == 2
-    assert "is a file, not a folder" in capsys.readouterr().err.replace("\n", "")
+    assert unwrapped("is a file, not a folder") in unwrapped(capsys.readouterr().err)
 
 
 @pytest.mark.skipif(not _released_present(), reason="needs the authors' released ONNX files")
