@@ -10,13 +10,13 @@ the shared chaser policy against a frozen runner, with shaping, episode records 
 """
 from __future__ import annotations
 
-import multiprocessing
 import os
 import signal
 
 import numpy as np
-from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnvWrapper, VecMonitor, VecNormalize
+from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnvWrapper, VecMonitor, VecNormalize, subproc_vec_env
 
+from pb_pursuit.common.processes import worker_context
 from pb_pursuit.common.vocabulary import frame_width
 from pb_pursuit.envs.chaser_vec_env import ChaserVecEnv
 from pb_pursuit.envs.runner import RunnerEnv, RunnerNavEnv
@@ -95,8 +95,8 @@ def runner_venv(recipe: Recipe, opponent: str | None, n_chasers: int, seed: int)
     n = recipe.ppo.n_envs
     factories = [_RunnerFactory(opponent, n_chasers, game, recipe.shaping, recipe.ppo.gamma, seed + i)
                  for i in range(n)]
-    methods = multiprocessing.get_all_start_methods()
-    venv = SubprocVecEnv(factories, start_method="forkserver" if "forkserver" in methods else "spawn")
+    context = worker_context(subproc_vec_env.__name__, __name__)  # SB3's worker imports torch: once, in the server
+    venv = SubprocVecEnv(factories, start_method=context.get_start_method())
     venv.seed(seed)
     return VecMonitor(venv, info_keywords=OUTCOME_KEYS)
 

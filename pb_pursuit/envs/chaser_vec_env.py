@@ -28,15 +28,14 @@ the same seed gives the same episodes bit for bit with any number of workers.
 """
 from __future__ import annotations
 
-import multiprocessing
-
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
 from pb_pursuit.common.checks import check_count
+from pb_pursuit.common.processes import worker_context
 from pb_pursuit.envs.pilots import resolve_policy
 from pb_pursuit.envs.pursuit_evasion import PursuitEvasionEnv
-from pb_pursuit.envs.workers import LocalBatch, RemoteBatch
+from pb_pursuit.envs.workers import LocalBatch, RemoteBatch, serve
 
 
 class ChaserVecEnv(VecEnv):
@@ -61,10 +60,7 @@ class ChaserVecEnv(VecEnv):
         if n_workers == 1:
             self._batches = [LocalBatch(args[0])]
         else:
-            if start_method is None:
-                methods = multiprocessing.get_all_start_methods()
-                start_method = "forkserver" if "forkserver" in methods else "spawn"
-            context = multiprocessing.get_context(start_method)
+            context = worker_context(serve.__module__, start_method=start_method)
             self._batches = []
             try:
                 for batch_args in args:

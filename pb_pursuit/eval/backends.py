@@ -4,9 +4,9 @@ overhead stays small). Every backend returns the same rows for the same seeds.""
 from __future__ import annotations
 
 import concurrent.futures
-import multiprocessing
 import os
 
+from pb_pursuit.common.processes import worker_context
 from pb_pursuit.eval.episodes import EpisodeWorker, EvalJob
 
 BATCH = 5  # episodes per task: small enough to balance the workers and move the progress bar
@@ -43,10 +43,7 @@ def _run_pool_batch(seeds: list[int]) -> list[dict]:
 
 def run_pool(job: EvalJob, seeds: list[int], workers: int, progress=None) -> list[dict]:
     """``workers`` processes (forkserver where available), each building the game once."""
-    methods = multiprocessing.get_all_start_methods()
-    context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-    if context.get_start_method() == "forkserver":  # the server imports the game once; workers fork from it warm
-        context.set_forkserver_preload([EpisodeWorker.__module__])
+    context = worker_context(EpisodeWorker.__module__)  # the server imports the game once; workers fork warm
     rows = []
     with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_start_pool_worker,
                                                 initargs=(job,)) as pool:

@@ -91,14 +91,19 @@ def test_a_run_killed_mid_phase_resumes_to_the_same_phases(tmp_path):
     assert resumed.manifest["finished"] and load(root / "chaser.onnx", role="chaser").role == "chaser"
 
 
+def _as_from_a_terminal():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_a_stop_signal_mid_phase_saves_a_checkpoint_and_ends_every_process(tmp_path, signum):
     recipe = tmp_path / "long.yaml"  # an S0 that would run for many minutes, in worker processes
     recipe.write_text("extends: smoke\nname: long\nschedule:\n  cold_start_steps: 10000000\n")
     root = tmp_path / "stopped"
     command = [sys.executable, "-m", "pb_pursuit.cli", "train", "--config", str(recipe), "--out", str(root)]
+    # SIGINT handled as under a terminal: a test run started in the background (&) hands it down ignored
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                               start_new_session=True)
+                               start_new_session=True, preexec_fn=_as_from_a_terminal)
     progress = root / "phases" / "S0" / "checkpoint" / "progress.json"
     try:
         deadline = time.monotonic() + 240
