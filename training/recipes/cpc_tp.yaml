@@ -12,6 +12,8 @@ ppo:
   recurrent: true
   lstm_hidden: 128
   net_arch: [128, 128]
+  n_envs: 16                # the paper's buffer of 10,240 in shorter sequences: RecurrentPPO's update steps through
+  n_steps: 640              # each one, 76-92 s a buffer here against 115 s with 4 x 2560 (docs/training.md)
 schedule:
   kind: fixed
   imitate: {}              # CPC-TP's LSTM policies start fresh, as its paper trains them
