@@ -25,8 +25,9 @@ lint: $(STAMP)
 	$(BIN)/pyright
 	$(BIN)/python -m pytest -q tests/test_layers.py
 
+# one pytest worker per core (pytest-xdist): the training and real-time flight-day tests dominate, and overlap
 test: lint
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q -n auto tests
 
 bench: $(STAMP)
 	$(BIN)/pb-pursuit bench

@@ -305,7 +305,7 @@ def _urdf_with(path, name, value):
     return path
 
 
-def test_cli_calibrate_writes_yaml_plot_and_table(tmp_path, capsys, tello):
+def test_cli_calibrate_writes_yaml_plot_and_table(tmp_path, capsys, tello, unwrapped):
     """Only forward and up excited, on a URDF of our own: the other axes keep that URDF's values and are not in
     the YAML, which records the URDF, so that from_calibration lays the fit on it again."""
     log_path = flight_log.write_log(tmp_path / "two_axes.csv", fly_log(
@@ -329,9 +329,9 @@ def test_cli_calibrate_writes_yaml_plot_and_table(tmp_path, capsys, tello):
     assert calibrated.vel_tau_xy == pytest.approx(result["params"]["vel_tau_xy"], abs=1e-6)
     assert TelloParams.from_calibration(out / "tello.yaml", urdf=urdf_path("tello.urdf")).vel_tau_yaw \
         == tello.vel_tau_yaw  # an explicit urdf= wins
-    printed = capsys.readouterr().out
+    printed = unwrapped(capsys.readouterr().out)
     assert "forward" in printed and "vel_tau_xy" in printed and "action_delay" in printed and "tello.yaml" in printed
-    assert "my_tello.urdf" in printed.replace("\n", "")  # rich wraps long paths
+    assert "my_tello.urdf" in printed
     urdf.unlink()
     with pytest.raises(ValueError, match=rf"calibrated against the URDF {re.escape(str(urdf.resolve()))}, which no "
                                          rf"longer exists; pass urdf="):
