@@ -10,6 +10,7 @@ from pb_pursuit.common.processes import worker_context
 from pb_pursuit.eval.episodes import EpisodeWorker, EvalJob
 
 BATCH = 5  # episodes per task: small enough to balance the workers and move the progress bar
+IN_FLIGHT = 2  # Ray calls queued on each actor, so that it never idles for the round trip to the driver
 
 _worker: EpisodeWorker | None = None  # the pool process's own worker
 
@@ -77,19 +78,22 @@ def run_ray(job: EvalJob, seeds: list[int], workers: int, address: str | None = 
         actor = ray.remote(num_cpus=1)(EpisodeWorker)
         queue, rows, running = batches(seeds), [], {}
         actors = [actor.remote(job) for _ in range(min(workers, len(queue)))]
-        for handle in actors:
+
+        def submit(handle) -> None:
             if queue:
                 batch = queue.pop(0)
                 running[handle.run_many.remote(batch)] = (handle, len(batch))
+
+        for _ in range(IN_FLIGHT):  # an actor runs its calls in order: the next batch waits there, not here
+            for handle in actors:
+                submit(handle)
         while running:
             [done], _ = ray.wait(list(running), num_returns=1)
             handle, size = running.pop(done)
             rows.extend(ray.get(done))
             if progress:
                 progress(size)
-            if queue:
-                batch = queue.pop(0)
-                running[handle.run_many.remote(batch)] = (handle, len(batch))
+            submit(handle)
         return rows
     finally:
         if started:
