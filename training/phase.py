@@ -231,6 +231,10 @@ def _load(settings, path: Path, venv):
               "clip_range": settings.clip_range}
     if settings.recurrent:
         from sb3_contrib import RecurrentPPO as algorithm
+
+        from pb_pursuit.training.recurrent import SegmentedLstmPolicy
+
+        custom["policy_class"] = SegmentedLstmPolicy  # a checkpoint saved with sb3-contrib's own class too
     else:
         from stable_baselines3 import PPO as algorithm
     return algorithm.load(path, env=venv, device=settings.device, custom_objects=custom)

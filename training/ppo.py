@@ -2,7 +2,7 @@
 policy (widening the input layer when the observation grew), and the observation statistics that go with it.
 
 The paper's Table "Parameters of AMS-PPO" is the ``paper`` recipe's ``ppo`` section. ``recurrent: true`` builds
-sb3-contrib's RecurrentPPO with an LSTM (CPC-TP's policy) instead of PPO.
+sb3-contrib's RecurrentPPO with an LSTM (CPC-TP's policy, `training.recurrent`) instead of PPO.
 """
 from __future__ import annotations
 
@@ -68,9 +68,11 @@ def build_model(settings: PPOSettings, venv, seed: int, tensorboard_log: str | N
     if settings.recurrent:
         from sb3_contrib import RecurrentPPO
 
+        from pb_pursuit.training.recurrent import SegmentedLstmPolicy
+
         policy_kwargs.update(lstm_hidden_size=settings.lstm_hidden, n_lstm_layers=1, shared_lstm=False,
                              enable_critic_lstm=True)
-        return RecurrentPPO("MlpLstmPolicy", venv, policy_kwargs=policy_kwargs, **common)
+        return RecurrentPPO(SegmentedLstmPolicy, venv, policy_kwargs=policy_kwargs, **common)
     from stable_baselines3 import PPO
 
     return PPO("MlpPolicy", venv, policy_kwargs=policy_kwargs, **common)
