@@ -158,6 +158,10 @@ def test_a_recurrent_fixed_schedule_trains_and_its_lstm_policies_fly(tmp_path):
     result = evaluate(str(run.root / "runner.onnx"), str(run.root / "chaser.onnx"), episodes=2, history=3,
                       max_steps=40)
     assert sum(result["counts"].values()) == 2
+    folder = ship(run.root, "cpc-tp", destination=tmp_path / "shipped", episodes=1)  # its model card flies it
+    card = (folder / "README.md").read_text()
+    assert "The schedule ended: done." in card and "| straight | 1 |" in card and "| pid | 1 |" in card
+    assert load(str(folder / "runner.onnx"), role="runner").state_size == 8
 
 
 def test_a_shipped_run_loads_by_name_with_its_card(smoke_run, tmp_path):
