@@ -74,6 +74,7 @@ def run_ray(job: EvalJob, seeds: list[int], workers: int, address: str | None = 
             ray.init(address=address, log_to_driver=False)
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    actors = []
     try:
         actor = ray.remote(num_cpus=1)(EpisodeWorker)
         queue, rows, running = batches(seeds), [], {}
@@ -96,5 +97,7 @@ def run_ray(job: EvalJob, seeds: list[int], workers: int, address: str | None = 
             submit(handle)
         return rows
     finally:
+        for handle in actors:  # on a cluster that outlives this call, a failed batch leaves none of them working
+            ray.kill(handle)
         if started:
             ray.shutdown()
