@@ -41,13 +41,23 @@ def test_the_lstm_output_and_state_are_those_of_the_step_by_step_loop(inside):
     assert not torch.allclose(fast, unreset, atol=1e-3)  # the resets changed the outputs: the check can fail
 
 
-def test_an_update_leaves_the_weights_sb3_contrib_s_own_policy_leaves():
+def test_an_update_leaves_the_weights_sb3_contrib_s_own_policy_leaves(monkeypatch):
     """One rollout of episodes shorter than the rollout, then RecurrentPPO's update, from the same seed with
-    either policy class: the same weights to float precision."""
+    either policy class: the same weights to float precision, and ours never fell back on the loop."""
+    loop, fallbacks = RecurrentActorCriticPolicy._process_sequence, []
+
+    def counted(*args):
+        fallbacks.append(len(args[0]))
+        return loop(*args)
+
     weights, threads = [], torch.get_num_threads()
     torch.set_num_threads(1)  # batches this small only lose from more threads
     try:
         for policy in (SegmentedLstmPolicy, "MlpLstmPolicy"):
+            if policy is SegmentedLstmPolicy:
+                monkeypatch.setattr(RecurrentActorCriticPolicy, "_process_sequence", staticmethod(counted))
+            else:
+                monkeypatch.undo()
             venv = make_vec_env(lambda: gymnasium.wrappers.TimeLimit(gymnasium.make("Pendulum-v1").unwrapped, 23),
                                 n_envs=2, seed=0)
             model = RecurrentPPO(policy, venv, n_steps=64, batch_size=32, n_epochs=2, seed=0, device="cpu",
@@ -58,6 +68,7 @@ def test_an_update_leaves_the_weights_sb3_contrib_s_own_policy_leaves():
             venv.close()
     finally:
         torch.set_num_threads(threads)
+    assert fallbacks == []
     assert any(not torch.equal(before[k], weights[1][k]) for k in before)  # it did learn something
     for name in weights[1]:
         torch.testing.assert_close(weights[0][name], weights[1][name], atol=1e-5, rtol=1e-4)
