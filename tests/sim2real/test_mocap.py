@@ -29,6 +29,23 @@ def test_y_up_becomes_z_up_for_positions_and_orientations():
     np.testing.assert_allclose(to_z_up([1, 2, 3], [0, 0, 0, 1], "z")[0], [1, 2, 3])
 
 
+def _read_until_flying(twin, index, read, speed=0.95, timeout_s=10.0):
+    """``read()`` mocap every 20 ms until the twin's drone ``index`` flies forward at ``speed`` m/s, then ten
+    times more (what ``read`` last returned): the twin keeps real time only as far as a busy machine lets it, so
+    wait on what it has flown, not on the wall clock."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        last = read()
+        time.sleep(0.02)
+        with twin._lock:
+            if twin.sim.state.vel[index, 0] >= speed:
+                break
+    for _ in range(10):
+        last = read()
+        time.sleep(0.02)
+    return last
+
+
 def test_the_library_mock_backend_through_the_adapter():
     mocap = MocapAdapter("mock", {"rigid_bodies": "runner(1,2,3,1,0,0,0);"}, bodies=["runner", "box"])
     poses = mocap.poses()
@@ -46,9 +63,7 @@ def test_the_twin_source_estimates_velocity_and_goes_stale():
         with twin._lock:
             twin.drones[0].mode = "flying"
             twin.drones[0].current = (0, 50, 0, 0)  # 1 m/s forward
-        for _ in range(40):
-            pose = mocap.poses()["runner"]
-            time.sleep(0.02)
+        pose = _read_until_flying(twin, 0, lambda: mocap.poses()["runner"])
         assert pose.valid
         assert mocap.velocity("runner")[0] == pytest.approx(1.0, abs=0.25)
         twin._running = False  # the physics stops: the pose stops changing time stamp
@@ -75,8 +90,7 @@ def test_the_pose_stream_of_a_twin_reads_as_its_own_poses_and_survives_garbage()
                 with twin._lock:
                     twin.drones[1].mode = "flying"
                     twin.drones[1].current = (0, 50, 0, 0)  # 1 m/s forward
-                for _ in range(30):
-                    poses = mocap.poses()
+                poses = _read_until_flying(twin, 1, mocap.poses)
                 truth = twin.poses()
             assert mocap.source.errors >= 4  # the junk was counted, not flown
             for name, ip in zip(("runner", "chaser_0"), twin.addresses):
