@@ -25,9 +25,10 @@ lint: $(STAMP)
 	$(BIN)/pyright
 	$(BIN)/python -m pytest -q tests/test_layers.py
 
-# one pytest worker per core (pytest-xdist): the training and real-time flight-day tests dominate, and overlap
+# one pytest worker per core (pytest-xdist): the training and real-time flight-day tests dominate, and overlap;
+# the flight-stack tests share one worker (tests/sim2real/conftest.py)
 test: lint
-	$(BIN)/python -m pytest -q -n auto tests
+	$(BIN)/python -m pytest -q -n auto --dist loadgroup tests
 
 bench: $(STAMP)
 	$(BIN)/pb-pursuit bench
