@@ -25,10 +25,8 @@ lint: $(STAMP)
 	$(BIN)/pyright
 	$(BIN)/python -m pytest -q tests/test_layers.py
 
-# one pytest worker per core (pytest-xdist): the training and real-time flight-day tests dominate, and overlap;
-# the flight-stack tests share one worker (tests/sim2real/conftest.py)
 test: lint
-	$(BIN)/python -m pytest -q -n auto --dist loadgroup tests
+	$(BIN)/python -m pytest -q tests
 
 bench: $(STAMP)
 	$(BIN)/pb-pursuit bench
