@@ -7,6 +7,9 @@ to the client's port 11111), decoded with PyAV into the latest frame.
 
 The datagrams are concatenated into an Annex B byte stream and parsed as it comes: a lost datagram costs the
 frames up to the next key frame, never the stream. Decode errors are counted (``decode_errors``) and skipped.
+The decoder lives and dies in the receiving thread, on that thread alone (no FFmpeg worker threads: one core
+decodes the Tello's 960 x 720 at 30 frames/s with time to spare, and a decoder freed by another thread while
+its own workers were winding down has aborted the process).
 """
 from __future__ import annotations
 
@@ -23,9 +26,8 @@ class TelloVideo:
     """The stream on ``host``:``port`` (module docstring); `close` stops it."""
 
     def __init__(self, port: int = 11111, host: str = ""):
-        import av
+        import av  # noqa: F401  (missing PyAV fails here, not in the thread)
 
-        self.codec = av.CodecContext.create("h264", "r")
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
         self.socket.bind((host, check_count("port", port, 0, 65535)))
@@ -43,6 +45,8 @@ class TelloVideo:
     def _receive(self) -> None:
         import av
 
+        codec = av.CodecContext.create("h264", "r")  # a local: freed when this thread returns
+        codec.thread_count = 1
         while self._running:
             try:
                 data = self.socket.recv(65536)
@@ -51,8 +55,8 @@ class TelloVideo:
             except OSError:
                 return
             try:
-                for packet in self.codec.parse(data):
-                    for frame in self.codec.decode(packet):
+                for packet in codec.parse(data):
+                    for frame in codec.decode(packet):
                         image = frame.to_ndarray(format="bgr24")
                         with self._arrived:
                             self._latest = image
@@ -82,8 +86,10 @@ class TelloVideo:
             return self._latest.copy() if self._latest is not None else None
 
     def close(self) -> None:
+        """Stops the receiving thread (it sees the flag within the socket's 0.2 s timeout) and waits for it to
+        free its decoder, then closes the socket."""
         self._running = False
-        self._thread.join(timeout=1.0)
+        self._thread.join()
         self.socket.close()
 
     def __enter__(self) -> TelloVideo:

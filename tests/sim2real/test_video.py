@@ -1,6 +1,8 @@
 """The Tello's video path: frames rendered through the Tello-like camera, encoded to H.264 with PyAV, sent in
 1460-byte datagrams to a loopback port, decoded by TelloVideo, and the box found from the decoded frame."""
 import socket
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -34,14 +36,16 @@ def test_an_h264_stream_over_udp_is_decoded_and_the_box_found():
         rgb = sim.render(Camera(eye=tuple(eye), target=tuple(TARGET), fov=vertical_fov(K, 720), width=960,
                                 height=720))
     stream = h264_stream([rgb[:, :, ::-1].copy()] * 5)
-    with TelloVideo(port=0, host="127.0.0.1") as video:
-        sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
+    with TelloVideo(port=0, host="127.0.0.1") as video, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+        def send():
+            time.sleep(0.2)  # wait_frame is waiting by then, so the first frame decoded is the one it returns
             for start in range(0, len(stream), 1460):  # the Tello's datagram size
                 sender.sendto(stream[start:start + 1460], ("127.0.0.1", video.port))
-            frame = video.wait_frame(timeout=5.0)
-        finally:
-            sender.close()
+
+        sending = threading.Thread(target=send)
+        sending.start()
+        frame = video.wait_frame(timeout=5.0)
+        sending.join()
         assert frame is not None and frame.shape == (720, 960, 3)
         assert np.abs(frame.astype(int) - rgb[:, :, ::-1]).mean() < 6  # what was sent, up to compression
         centre = TagLocalizer(K, tag_size=0.16).locate(video.latest_gray(), look_at(eye, TARGET))
