@@ -61,3 +61,4 @@ def test_garbage_datagrams_are_counted_not_fatal():
         finally:
             sender.close()
         assert video.wait_frame(timeout=0.5) is None and video.latest() is None
+    assert not video._thread.is_alive()  # close waited for the thread, which freed its decoder itself
