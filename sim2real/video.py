@@ -8,8 +8,9 @@ to the client's port 11111), decoded with PyAV into the latest frame.
 The datagrams are concatenated into an Annex B byte stream and parsed as it comes: a lost datagram costs the
 frames up to the next key frame, never the stream. Decode errors are counted (``decode_errors``) and skipped.
 The decoder lives and dies in the receiving thread, on that thread alone (no FFmpeg worker threads: one core
-decodes the Tello's 960 x 720 at 30 frames/s with time to spare, and a decoder freed by another thread while
-its own workers were winding down has aborted the process).
+decodes the Tello's 960 x 720 at 30 frames/s with time to spare). A process once aborted while another thread
+freed the slice-threaded decoder the receiving thread had used; the cause inside FFmpeg was not found, so
+nothing is shared across threads.
 """
 from __future__ import annotations
 

@@ -38,7 +38,7 @@ def test_an_h264_stream_over_udp_is_decoded_and_the_box_found():
     stream = h264_stream([rgb[:, :, ::-1].copy()] * 5)
     with TelloVideo(port=0, host="127.0.0.1") as video, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
         def send():
-            time.sleep(0.2)  # wait_frame is waiting by then, so the first frame decoded is the one it returns
+            time.sleep(0.2)  # lets the main thread enter wait_frame first, so it returns the first frame decoded
             for start in range(0, len(stream), 1460):  # the Tello's datagram size
                 sender.sendto(stream[start:start + 1460], ("127.0.0.1", video.port))
 
