@@ -23,36 +23,37 @@ from pb_pursuit.common.vocabulary import frame_width
 from pb_pursuit.policies import BUILT_IN, load
 
 NOISE = 0.3  # std of the action noise flown around the teacher's actions
-GRADIENT_STEPS = 1500  # of the fit, each on a batch drawn from every visited observation
+GRADIENT_STEPS = 1500  # of the fit by default (recipe key schedule.imitation_gradient_steps), each on a batch
+# drawn from every visited observation
 BATCH = 512
 LEARNING_RATE = 1e-3
 UNFINISHED = 300  # the last steps of each entry are left out of the value fit: their returns are cut short
 
 
 def teachers() -> list[str]:
-    """The scripted policies a team can be cloned from (they read one frame of positions, yaw frame; the
-    random policy reads nothing, so there is nothing to clone)."""
+    """The scripted policies a team can be cloned from (they read the yaw frame, each the frames its contract
+    names: `teacher_view`; the random policy reads nothing, so there is nothing to clone)."""
     return sorted(name for name in BUILT_IN if name != "random")
 
 
-def imitate(model, venv, teacher: str, team: str, n_chasers: int, game: dict, steps: int, seed: int) -> dict:
+def imitate(model, venv, teacher: str, team: str, n_chasers: int, game: dict, steps: int, seed: int,
+            gradient_steps: int = GRADIENT_STEPS) -> dict:
     """Clone ``teacher`` (a `teachers` name) into ``model`` (a fresh SB3 PPO of ``venv``, whose observations are
-    the ``team``'s with ``n_chasers`` chasers in ``game``); returns the fit's final losses."""
+    the ``team``'s with ``n_chasers`` chasers in ``game``) by ``gradient_steps`` of the fit; returns the fit's
+    final losses."""
     if teacher not in teachers():
         raise ValueError(f"a team can imitate one of {teachers()}, got {teacher!r}")
     if hasattr(model.policy, "lstm_actor"):
         raise ValueError("a recurrent learner cannot be cloned from a scripted policy (it has no state to clone)")
-    velocities, history = bool(game.get("velocities", False)), int(game.get("history", 1))
     policy = load(teacher, role=team, n_chasers=n_chasers, act_dim=int(game.get("action_dim", 4)),
                   vmax=float(game.get("vmax", 1.0)), seed=seed)
-    newest = frame_width(team, n_chasers, velocities)
-    positions = frame_width(team, n_chasers, False)
+    view = teacher_view(policy, team, n_chasers, game)
     rng = np.random.default_rng(seed)
     raw, labels, rewards, dones = [], [], [], []
     obs = venv.reset()
     for _ in range(steps):
         seen = np.array(venv.get_original_obs() if isinstance(venv, VecNormalize) else obs)
-        label = policy.act(seen[:, (history - 1) * newest:][:, :positions])
+        label = policy.act(view(seen))
         raw.append(seen)
         labels.append(label)
         flown = np.clip(label + NOISE * rng.standard_normal(label.shape), -1.0, 1.0).astype(np.float32)
@@ -61,7 +62,24 @@ def imitate(model, venv, teacher: str, team: str, n_chasers: int, game: dict, st
         dones.append(done)
     raw, labels = np.array(raw), np.array(labels)
     returns = _discounted(np.array(rewards), np.array(dones), model.gamma)
-    return _fit(model, venv, raw, labels, returns, seed)
+    return _fit(model, venv, raw, labels, returns, seed, gradient_steps)
+
+
+def teacher_view(policy, team: str, n_chasers: int, game: dict):
+    """A function from the ``team``'s observations in ``game`` to the ones scripted ``policy`` reads: its
+    last ``policy.history`` frames, each with or without the own velocity as the policy's contract says;
+    ValueError when the game's observations hold less than that."""
+    velocities, history = bool(game.get("velocities", False)), int(game.get("history", 1))
+    wants_velocities, frames = bool(policy.velocities), int(policy.history)
+    if frames > history or (wants_velocities and not velocities):
+        raise ValueError(f"the teacher {policy!r} reads {frames} frame(s) with velocities={wants_velocities}, but "
+                         f"the game gives history={history} with velocities={velocities}")
+    width, kept = frame_width(team, n_chasers, velocities), frame_width(team, n_chasers, wants_velocities)
+
+    def view(seen: np.ndarray) -> np.ndarray:
+        return seen.reshape(len(seen), history, width)[:, history - frames:, :kept].reshape(len(seen), -1)
+
+    return view
 
 
 def _discounted(rewards, dones, gamma: float) -> np.ndarray:
@@ -73,7 +91,7 @@ def _discounted(rewards, dones, gamma: float) -> np.ndarray:
     return returns
 
 
-def _fit(model, venv, raw, labels, returns, seed: int) -> dict:
+def _fit(model, venv, raw, labels, returns, seed: int, gradient_steps: int) -> dict:
     normalize = venv.normalize_obs if isinstance(venv, VecNormalize) else np.asarray
     width = raw.shape[-1]
     obs = torch.as_tensor(np.asarray(normalize(raw.reshape(-1, width)), dtype=np.float32))
@@ -85,7 +103,7 @@ def _fit(model, venv, raw, labels, returns, seed: int) -> dict:
     optimizer = torch.optim.Adam(policy.parameters(), lr=LEARNING_RATE)
     generator = torch.Generator().manual_seed(seed)
     action_loss = value_loss = torch.zeros(())
-    for _ in range(GRADIENT_STEPS):
+    for _ in range(gradient_steps):
         batch = torch.randint(len(obs), (BATCH,), generator=generator)
         mean = policy.get_distribution(obs[batch]).distribution.mean
         action_loss = ((mean - actions[batch]) ** 2).mean()

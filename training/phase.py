@@ -198,7 +198,7 @@ def _learner(run, recipe, phase: Phase, venv, checkpoint: Path | None, seed: int
         teacher = dict(recipe.schedule.imitate).get(phase.team)
         if teacher is not None:
             fit = imitate(model, venv, teacher, phase.team, phase.n_chasers, recipe.game_settings,
-                          recipe.schedule.imitation_steps, seed)
+                          recipe.schedule.imitation_steps, seed, recipe.schedule.imitation_gradient_steps)
             log.info("phase %s: the %s starts from a clone of %r (%s)", phase.name, phase.team, teacher, fit)
         if isinstance(venv, VecNormalize):  # the clone's statistics are its teacher's rollouts'
             venv.training = settings.update_normalization

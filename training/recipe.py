@@ -190,6 +190,7 @@ class ScheduleSettings:
     direct_steps: int = 0  # kind "direct": rollout-sized turns when 0
     imitate: tuple = ()  # ((team, scripted policy), ...): a team's first phase starts from a clone of it
     imitation_steps: int = 3000  # vector steps of the scripted policy's rollouts to clone from
+    imitation_gradient_steps: int = 1500  # of the fit to those rollouts
 
     def check(self, at):
         check_choice(f"{at}.kind", self.kind, SCHEDULE_KINDS)
@@ -206,6 +207,7 @@ class ScheduleSettings:
         check_count(f"{at}.checkpoint_steps", self.checkpoint_steps, minimum=1)
         check_count(f"{at}.direct_steps", self.direct_steps)
         check_count(f"{at}.imitation_steps", self.imitation_steps, minimum=1)
+        check_count(f"{at}.imitation_gradient_steps", self.imitation_gradient_steps, minimum=1)
         from pb_pursuit.training.imitation import teachers
 
         for team, teacher in self.imitate:
@@ -378,6 +380,7 @@ def from_dict(data: dict, source: str = "") -> Recipe:
     if recurrent:
         raise ValueError(f"schedule.imitate: the {recurrent[0]}'s learner is recurrent (ppo.recurrent), and a "
                          f"recurrent learner cannot be cloned from a scripted policy; use imitate: {{}}")
+    _check_teachers(recipe)
     held = [team for team in ROLES if not recipe.ppo_for(team).update_normalization
             and team not in dict(recipe.schedule.imitate)]
     if recipe.ppo.normalize and held:
@@ -388,6 +391,21 @@ def from_dict(data: dict, source: str = "") -> Recipe:
                          f"empty ones. Set update_normalization: true, or clone the {held[0]}")
     recipe.variants()  # every run of a sweep is checked now, not when its turn comes
     return recipe
+
+
+def _check_teachers(recipe: Recipe) -> None:
+    """ValueError when a teacher of ``schedule.imitate`` reads more of the observation than the game gives."""
+    from pb_pursuit.policies import load
+    from pb_pursuit.training.imitation import teacher_view
+
+    game = recipe.game_settings
+    for team, teacher in recipe.schedule.imitate:
+        n_chasers = int(game.get("n_chasers", 2))
+        try:
+            teacher_view(load(teacher, role=team, n_chasers=n_chasers), team, n_chasers, game)
+        except ValueError as exc:
+            raise ValueError(f"schedule.imitate.{team}: {exc}; set game.history and game.velocities to "
+                             f"what it reads") from None
 
 
 def _sweep(sweep) -> tuple:

@@ -31,9 +31,10 @@ def resolve_policy(spec, config, role: str):
 
 
 def check_fits(policy, config, role: str) -> None:
-    """ValueError unless ``policy``'s contract (the ``role``, ``n_chasers`` and ``act_dim`` it declares) fits
-    the ``role`` of a game of ``config``; a policy that does not declare a field is taken to fit it."""
-    wanted = {"role": role, "n_chasers": config.n_chasers, "act_dim": config.action_dim}
+    """ValueError unless ``policy``'s contract (the ``role``, ``n_chasers``, ``act_dim`` and ``ctrl_hz`` it
+    declares) fits the ``role`` of a game of ``config``; a policy that does not declare a field is taken to fit
+    it."""
+    wanted = {"role": role, "n_chasers": config.n_chasers, "act_dim": config.action_dim, "ctrl_hz": config.ctrl_hz}
     declared = {name: getattr(policy, name) for name in wanted if hasattr(policy, name)}
     if any(declared[name] != wanted[name] for name in declared):
         made = ", ".join(f"{k}={v!r}" for k, v in declared.items())

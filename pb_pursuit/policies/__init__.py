@@ -30,6 +30,7 @@ from pb_pursuit.policies.baselines import (
     BUILT_IN,
     BUILT_IN_ROLES,
     APFRunner,
+    LeadChaser,
     PIDChaser,
     Policy,
     PursuitChaser,
@@ -39,8 +40,8 @@ from pb_pursuit.policies.baselines import (
 from pb_pursuit.policies.recurrent import RecurrentOnnxPolicy, recurrent_size
 from pb_pursuit.policies.released import ReleasedPolicy, is_ml_agents
 
-__all__ = ["BUILT_IN", "BUILT_IN_ROLES", "APFRunner", "PIDChaser", "Policy", "PursuitChaser", "RandomPolicy",
-           "ReleasedPolicy", "StraightRunner", "load"]
+__all__ = ["BUILT_IN", "BUILT_IN_ROLES", "APFRunner", "LeadChaser", "PIDChaser", "Policy", "PursuitChaser",
+           "RandomPolicy", "ReleasedPolicy", "StraightRunner", "load"]
 
 
 FILE_SUFFIXES = (".onnx", ".zip")
@@ -53,9 +54,10 @@ def load(spec, role: str, n_chasers: int = 2, act_dim: int = 4, vmax: float = 1.
     """A policy for ``role`` ("runner" or "chaser") in a game with ``n_chasers`` chasers and ``act_dim``
     (3 or 4) actions.
 
-    ``spec`` is a built-in name ("random", "pid", "apf", "straight"; ``vmax`` [m/s] scales their velocity,
-    ``seed`` seeds "random"), the name of a policy trained and shipped with the package ("ams", "ppo", "direct",
-    "cpc-tp": `pb_pursuit.common.assets.shipped_policy_path`, an ONNX export as below), or a path:
+    ``spec`` is a built-in name (`BUILT_IN`: "random", "pid", "pursuit", "lead", "apf", "straight"; ``vmax``
+    [m/s] scales their velocity, ``seed`` seeds "random"), the name of a policy trained and shipped with the
+    package ("ams", "ppo", "direct", "cpc-tp": `pb_pursuit.common.assets.shipped_policy_path`, an ONNX export
+    as below), or a path:
     - ``*.onnx`` exported by this project: run by onnxruntime (one intra-op thread unless
       ``intra_op_threads`` says otherwise); its metadata (`pb_pursuit.policies.files`) must match role,
       n_chasers and act_dim, and gives the frame. A recurrent export (``pb_pursuit.recurrent`` in its

@@ -73,6 +73,34 @@ class PursuitChaser(PIDChaser):
     kp = 8.0
 
 
+class LeadChaser(PursuitChaser):
+    """Lead pursuit: the `pursuit` law (each axis at full speed until within 1/8 m along it) aimed at where the
+    runner will be rather than where it is, ``p + v tau`` with ``tau = LEAD d / vmax`` (``d`` its distance).
+
+    It reads the last two frames with velocities: the runner's velocity is ``v = (p - p_prev) ctrl_hz + v_own``
+    in the chaser's yaw frame, exact while the chaser holds its yaw (it commands no yaw rate). Its contract
+    names the control rate, so a game of another ``ctrl_hz`` refuses it. Not a paper baseline (the paper's
+    chasers see positions only): the teacher that lets a chaser phase start from a chaser that does not merely
+    follow a runner it cannot catch from behind (docs/training.md has the measurements). ``LEAD`` below 1
+    aims short of the straight-line intercept: a runner that sees the chaser turns away before it gets there.
+    """
+
+    velocities, history = True, 2
+    ctrl_hz = 48
+    LEAD = 0.7
+
+    @property
+    def obs_dim(self) -> int:
+        return self.history * frame_width(self.role, self.n_chasers, self.velocities)
+
+    def velocity(self, obs):
+        width, runner = frame_width(self.role, self.n_chasers, True), 3 * self.n_chasers
+        previous, newest = obs[:, runner - 3:runner], obs[:, width + runner - 3:width + runner]
+        runner_velocity = (newest - previous) * self.ctrl_hz + obs[:, width + runner:width + runner + 3]
+        tau = self.LEAD * np.linalg.norm(newest, axis=1, keepdims=True) / self.vmax
+        return self.kp * (newest + runner_velocity * tau)
+
+
 class StraightRunner(Policy):
     """Flies straight at the target at vmax, ignoring the chasers (the CPC-TP training opponent)."""
 
@@ -106,7 +134,7 @@ class APFRunner(Policy):
         return force
 
 
-BUILT_IN = {"random": RandomPolicy, "pid": PIDChaser, "pursuit": PursuitChaser, "apf": APFRunner,
-            "straight": StraightRunner}
-BUILT_IN_ROLES = {"pid": ("chaser",), "pursuit": ("chaser",), "apf": ("runner",), "straight": ("runner",),
-                  "random": ("runner", "chaser")}
+BUILT_IN = {"random": RandomPolicy, "pid": PIDChaser, "pursuit": PursuitChaser, "lead": LeadChaser,
+            "apf": APFRunner, "straight": StraightRunner}
+BUILT_IN_ROLES = {"pid": ("chaser",), "pursuit": ("chaser",), "lead": ("chaser",), "apf": ("runner",),
+                  "straight": ("runner",), "random": ("runner", "chaser")}

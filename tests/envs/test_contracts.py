@@ -59,6 +59,8 @@ def test_a_policy_made_for_another_game_is_refused_naming_both_sides():
         gym.make("pb_pursuit/Runner-v0", chaser_policy=load("apf", role="runner"))
     with pytest.raises(ValueError, match=r"act_dim=3.*act_dim=4"):
         ChaserVecEnv(n_arenas=1, runner_policy=load("straight", role="runner", act_dim=3))
+    with pytest.raises(ValueError, match=r"ctrl_hz=48.*ctrl_hz=24"):  # lead reads velocities from frame differences
+        gym.make("pb_pursuit/Runner-v0", chaser_policy=load("lead", role="chaser"), ctrl_hz=24)
 
 
 @pytest.mark.parametrize("spec", [7, None, object()])

@@ -68,6 +68,20 @@ def test_a_clone_of_the_pid_chaser_flies_like_it():
         venv.close()
 
 
+def test_a_teacher_reads_its_own_frames_of_the_game_s_observation():
+    from pb_pursuit.policies import load
+    from pb_pursuit.training.imitation import teacher_view
+
+    game = {"history": 3, "velocities": True}
+    seen = np.arange(2 * 27, dtype=float).reshape(2, 27)  # 3 frames of 9: teammate, runner, own velocity
+    lead = teacher_view(load("lead", role="chaser"), "chaser", 2, game)(seen)
+    np.testing.assert_array_equal(lead, seen[:, 9:])
+    pursuit = teacher_view(load("pursuit", role="chaser"), "chaser", 2, game)(seen)
+    np.testing.assert_array_equal(pursuit, seen[:, 18:24])
+    with pytest.raises(ValueError, match=r"reads 2 frame\(s\) with velocities=True.*history=1"):
+        teacher_view(load("lead", role="chaser"), "chaser", 2, {"velocities": True})
+
+
 @pytest.mark.parametrize("update", [True, False])
 def test_a_clone_s_statistics_follow_the_rollouts_unless_held(tmp_path, update):
     from pb_pursuit.training.phase import Phase, train_phase

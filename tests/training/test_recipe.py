@@ -46,6 +46,8 @@ def write(tmp_path, text, name="r.yaml"):
     ("name: x\nphase: {validate_episodes: 0}\n", "phase.validate_episodes"),
     ("name: x\nschedule: {imitate: {chaser: released}}\n", "schedule.imitate.chaser"),
     ("name: x\nschedule: {imitate: {chasers: pid}}\n", "schedule.imitate key"),
+    ("name: x\ngame: {velocities: true}\nschedule: {imitate: {chaser: lead}}\n", "schedule.imitate.chaser"),
+    ("name: x\nschedule: {imitation_gradient_steps: 0}\n", "schedule.imitation_gradient_steps"),
     ("name: x\nschedule: {imitation_steps: 0}\n", "schedule.imitation_steps"),
     ("name: x\nppo: {recurrent: true}\nschedule: {imitate: {chaser: pid}}\n", "schedule.imitate"),
     ("name: x\nppo: {update_threads: -1}\n", "ppo.update_threads"),

@@ -16,6 +16,7 @@ game:
   n_chasers: 2
   frame: yaw
   velocities: true          # the drone's own velocity: the Tello's lagging response is not observable without it
+  history: 2                # the paper: 1. Two frames show how the others move, which the lead teacher reads
   scenario: random
   randomization: tello
   latency: tello
@@ -55,9 +56,10 @@ schedule:
   eval_episodes: 500
   eval_scenario: paper-test
   checkpoint_steps: 100000
-  imitate: {chaser: pursuit}  # the first chaser phase starts from a clone of the pursuit chaser (PID at kp 8);
-  imitation_steps: 3000     # the paper's random network hovered (4 captures in 100 test episodes after 1.6M
-                            # steps, with gSDE), and a clone of the paper's PID (kp 2) did not improve on it
+  imitate: {chaser: lead}   # the first chaser phase starts from a clone of the lead-pursuit chaser; the paper's
+  imitation_steps: 6000     # random network hovered (4 captures in 100 test episodes after 1.6M steps, with
+  imitation_gradient_steps: 16000  # gSDE), and PPO lifted neither a clone of PID nor one of pursuit (kp 8),
+                            # which a runner learnt to evade (docs/training.md)
 phase:
   max_steps: 3000000
   min_episodes: 12000       # 2000 and 6000 ended chaser phases at 819k and 881k steps, the chasers still hovering

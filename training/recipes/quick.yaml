@@ -4,6 +4,8 @@
 extends: paper
 name: quick
 description: S0 and two AMS phases on a 15-minute budget
+game:
+  history: 1                # the paper recipe's two frames and lead teacher are not yet timed within the 15
 ppo:
   n_envs: 4
   n_steps: 1024
@@ -11,7 +13,9 @@ ppo:
   n_epochs: 10
   net_arch: [64, 64]        # the small network learns S0 in half the steps of the paper's, at twice the rate
 schedule:
-  imitation_steps: 500
+  imitate: {chaser: pursuit}  # minutes: make run keeps one frame and the pursuit teacher, whose clone fits
+  imitation_steps: 500        # in 1,500 gradient steps
+  imitation_gradient_steps: 1500
   cold_start_steps: 750000  # 400k steps with 5 epochs over 512-step rollouts reached 2 of 50 targets
   k_max: 2
   eval_episodes: 50

@@ -14,6 +14,7 @@ ppo:
   net_arch: [16, 16]
 schedule:
   imitation_steps: 20
+  imitation_gradient_steps: 50
   cold_start_steps: 512
   k_max: 1
   min_phases: 1
