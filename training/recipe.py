@@ -190,7 +190,7 @@ class ScheduleSettings:
     direct_steps: int = 0  # kind "direct": rollout-sized turns when 0
     imitate: tuple = ()  # ((team, scripted policy), ...): a team's first phase starts from a clone of it
     imitation_steps: int = 3000  # vector steps of the scripted policy's rollouts to clone from
-    imitation_gradient_steps: int = 1500  # of the fit to those rollouts
+    imitation_gradient_steps: int = 1500  # of the fit to those rollouts (enough for pid and pursuit)
 
     def check(self, at):
         check_choice(f"{at}.kind", self.kind, SCHEDULE_KINDS)
@@ -318,8 +318,13 @@ def _merged(path: Path, seen: tuple) -> dict:
     parent = data.pop("extends", None)
     if parent is None:
         return data
-    parent_path = recipe_path(parent) if not (isinstance(parent, str) and parent.endswith((".yaml", ".yml"))) \
-        else (path.parent / parent)
+    if isinstance(parent, str) and parent.endswith((".yaml", ".yml")):
+        parent_path = path.parent / parent
+    else:
+        try:
+            parent_path = recipe_path(parent)
+        except ValueError as exc:
+            raise ValueError(f"recipe {path}: extends: {exc}") from None
     if parent_path.resolve() in seen or parent_path.resolve() == path.resolve():
         raise ValueError(f"recipe {path}: 'extends' runs in a circle through {parent_path}")
     base = _merged(parent_path, seen + (path.resolve(),))
@@ -399,8 +404,8 @@ def _check_teachers(recipe: Recipe) -> None:
     from pb_pursuit.training.imitation import teacher_view
 
     game = recipe.game_settings
+    n_chasers = int(game.get("n_chasers", 2))
     for team, teacher in recipe.schedule.imitate:
-        n_chasers = int(game.get("n_chasers", 2))
         try:
             teacher_view(load(teacher, role=team, n_chasers=n_chasers), team, n_chasers, game)
         except ValueError as exc:

@@ -14,10 +14,12 @@ def test_shipped_recipes_load_and_extend_the_paper_recipe():
     assert (paper.ppo.clip_range, paper.ppo.gae_lambda, paper.ppo.gamma, paper.ppo.learning_rate) == (0.2, 0.95,
                                                                                                     0.99, 3e-4)
     assert (paper.schedule.eta, paper.schedule.k_max, paper.schedule.eval_episodes) == (0.1, 10, 500)
-    assert paper.schedule.min_phases == 2 and dict(paper.schedule.imitate) == {"chaser": "pursuit"}
+    assert paper.schedule.min_phases == 2 and dict(paper.schedule.imitate) == {"chaser": "lead"}
+    assert paper.game_settings["history"] == 2  # what the lead teacher reads
     # quick overrides only what it names: the rest is the paper's
     assert quick.ppo.net_arch == (64, 64) and quick.ppo.clip_range == paper.ppo.clip_range
-    assert quick.game_settings == paper.game_settings
+    assert {**quick.game_settings, "history": 2} == paper.game_settings  # quick: one frame, as it was timed
+    assert quick.game_settings["history"] == 1 and dict(quick.schedule.imitate) == {"chaser": "pursuit"}
     assert quick.schedule.k_max == 2
 
 
@@ -61,6 +63,7 @@ def write(tmp_path, text, name="r.yaml"):
     ("name: x\ngame: {randomization: gale}\n", "randomization"),
     ("name: x\nshaping: {runner: -1}\n", "shaping.runner"),
     ("name: x\nschedul: {}\n", "schedul"),
+    ("name: x\nextends: .nan\n", "extends"),
     ("ppo: {}\n", "name"),
 ])
 def test_a_bad_recipe_names_the_file_and_the_key(tmp_path, text, named):
