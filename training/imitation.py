@@ -23,8 +23,6 @@ from pb_pursuit.common.vocabulary import frame_width
 from pb_pursuit.policies import BUILT_IN, load
 
 NOISE = 0.3  # std of the action noise flown around the teacher's actions
-GRADIENT_STEPS = 1500  # of the fit by default (recipe key schedule.imitation_gradient_steps), each on a batch
-# drawn from every visited observation
 BATCH = 512
 LEARNING_RATE = 1e-3
 UNFINISHED = 300  # the last steps of each entry are left out of the value fit: their returns are cut short
@@ -37,10 +35,10 @@ def teachers() -> list[str]:
 
 
 def imitate(model, venv, teacher: str, team: str, n_chasers: int, game: dict, steps: int, seed: int,
-            gradient_steps: int = GRADIENT_STEPS) -> dict:
+            gradient_steps: int) -> dict:
     """Clone ``teacher`` (a `teachers` name) into ``model`` (a fresh SB3 PPO of ``venv``, whose observations are
-    the ``team``'s with ``n_chasers`` chasers in ``game``) by ``gradient_steps`` of the fit; returns the fit's
-    final losses."""
+    the ``team``'s with ``n_chasers`` chasers in ``game``) by ``gradient_steps`` of the fit, each on a batch
+    drawn from every visited observation; returns the fit's final losses."""
     if teacher not in teachers():
         raise ValueError(f"a team can imitate one of {teachers()}, got {teacher!r}")
     if hasattr(model.policy, "lstm_actor"):

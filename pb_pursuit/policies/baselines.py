@@ -81,8 +81,8 @@ class LeadChaser(PursuitChaser):
     in the chaser's yaw frame, exact while the chaser holds its yaw (it commands no yaw rate). Its contract
     names the control rate, so a game of another ``ctrl_hz`` refuses it. Not a paper baseline (the paper's
     chasers see positions only): the teacher that lets a chaser phase start from a chaser that does not merely
-    follow a runner it cannot catch from behind (docs/training.md has the measurements). ``LEAD`` below 1
-    aims short of the straight-line intercept: a runner that sees the chaser turns away before it gets there.
+    follow a runner it cannot catch from behind. ``LEAD`` = 0.7 aims short of where a runner flying on would be
+    after the time to go: it held runners lower than 1 did (docs/training.md has the measurements).
     """
 
     velocities, history = True, 2

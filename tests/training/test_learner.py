@@ -57,7 +57,7 @@ def test_a_clone_of_the_pid_chaser_flies_like_it():
         obs = venv.reset()
         raw = venv.get_original_obs()
         fresh = np.abs(model.predict(obs, deterministic=True)[0] - pid.act(raw[:, :6])).mean()
-        fit = imitate(model, venv, "pid", "chaser", 2, game, steps=400, seed=0)
+        fit = imitate(model, venv, "pid", "chaser", 2, game, steps=400, seed=0, gradient_steps=1500)
         assert fit["samples"] == 400 * 4 and fit["action_mse"] < 0.01
         gaps = []
         for _ in range(100):  # on states of its own flight, the clone acts as PID would
