@@ -27,8 +27,8 @@ class Policy:
 
     @property
     def obs_dim(self) -> int:
-        """The width of the observations this policy reads (its role's, with its chaser count)."""
-        return frame_width(self.role, self.n_chasers, self.velocities)
+        """The width of the observations this policy reads (its role's ``history`` frames, with its chaser count)."""
+        return self.history * frame_width(self.role, self.n_chasers, self.velocities)
 
     def observations(self, obs_batch) -> np.ndarray:
         """``obs_batch`` as a (batch, obs_dim) float array; ValueError for another width or a non-finite
@@ -88,10 +88,6 @@ class LeadChaser(PursuitChaser):
     velocities, history = True, 2
     ctrl_hz = 48
     LEAD = 0.7
-
-    @property
-    def obs_dim(self) -> int:
-        return self.history * frame_width(self.role, self.n_chasers, self.velocities)
 
     def velocity(self, obs):
         width, runner = frame_width(self.role, self.n_chasers, True), 3 * self.n_chasers
