@@ -43,6 +43,8 @@ ppo:
   log_std_init: -1.0        # SB3's default 0 (std 1 at vmax) crashes the runner into walls before it learns
   normalize: true
 ppo_chaser:
+  log_std_init: -2.3        # action noise std 0.1 from the clone on: at std 0.37 (the runner's -1) the S1 clone held
+                            # the S2 runner to 81% instead of 59% (deterministic), and PPO trained that weaker chaser
   update_normalization: false  # SB3 keeps VecNormalize's statistics following the rollouts; the pursuit clone's
                             # inputs then drift: the clone alone, its statistics after 100k steps of its own
                             # rollouts, held the S0 runner to 33.5% instead of 50.5% (docs/training.md)
