@@ -194,7 +194,8 @@ def _learner(run, recipe, phase: Phase, venv, checkpoint: Path | None, seed: int
                                    team=phase.team)
     else:
         venv = team_envs.normalized(venv, recipe)
-        model = ppo.build_model(settings, venv, seed, tensorboard_log=str(run.root / "tensorboard"))
+        model = ppo.build_model(settings, venv, seed, tensorboard_log=str(run.root / "tensorboard"),
+                                game=recipe.game_settings)
         teacher = dict(recipe.schedule.imitate).get(phase.team)
         if teacher is not None:
             fit = imitate(model, venv, teacher, phase.team, phase.n_chasers, recipe.game_settings,
@@ -220,7 +221,7 @@ def warm_learner(recipe: Recipe, source: Path, venv, seed: int, tensorboard_log:
         if statistics is not None:
             statistics = ppo.widen_statistics(statistics, index, new_width)
     venv = team_envs.normalized(venv, recipe, statistics, training=settings.update_normalization)
-    model = ppo.build_model(settings, venv, seed, tensorboard_log=tensorboard_log)
+    model = ppo.build_model(settings, venv, seed, tensorboard_log=tensorboard_log, game=recipe.game_settings)
     ppo.warm_start(model, previous.policy.state_dict(), index)
     return model, venv
 

@@ -10,6 +10,8 @@ import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
+from pb_pursuit.game import GameConfig
+from pb_pursuit.policies.frame_differences import FrameDifferences
 from pb_pursuit.training.recipe import PPOSettings
 from pb_pursuit.training.team_envs import usable_cores
 
@@ -54,12 +56,18 @@ class StageThreads(BaseCallback):
         return True
 
 
-def build_model(settings: PPOSettings, venv, seed: int, tensorboard_log: str | None = None):
-    """A fresh PPO (or RecurrentPPO) learner for ``venv`` with the recipe's hyperparameters."""
+def build_model(settings: PPOSettings, venv, seed: int, tensorboard_log: str | None = None, game: dict | None = None):
+    """A fresh PPO (or RecurrentPPO) learner for ``venv`` with the recipe's hyperparameters; ``game`` (the
+    recipe's game settings) gives the frames and the control rate of ``frame_differences``."""
     use_threads(settings)
     policy_kwargs = {"net_arch": {"pi": list(settings.net_arch), "vf": list(settings.net_arch)},
                      "activation_fn": ACTIVATION_MODULES[settings.activation],
                      "log_std_init": settings.log_std_init}
+    if settings.frame_differences:
+        game = game or {}
+        policy_kwargs["features_extractor_class"] = FrameDifferences
+        policy_kwargs["features_extractor_kwargs"] = {"history": int(game.get("history", 1)),
+                                                      "rate": float(game.get("ctrl_hz", GameConfig.ctrl_hz))}
     common = {"n_steps": settings.n_steps, "batch_size": settings.batch_size, "n_epochs": settings.n_epochs,
               "learning_rate": learning_rate(settings), "ent_coef": settings.ent_coef,
               "clip_range": settings.clip_range, "gae_lambda": settings.gae_lambda, "gamma": settings.gamma,

@@ -99,6 +99,9 @@ class PPOSettings:
     # whether VecNormalize's statistics keep following the rollouts (SB3's way) or stay as a phase found them:
     # a clone's fitted inputs move when they follow the learner's own rollouts (docs/training.md)
     update_normalization: bool = True
+    # the network also reads how each observation frame changed from the one before (game.history >= 2):
+    # `pb_pursuit.policies.frame_differences`, without which the lead chaser's clone missed the runner's motion
+    frame_differences: bool = False
     recurrent: bool = False
     lstm_hidden: int = 128
     device: str = "cpu"
@@ -127,7 +130,11 @@ class PPOSettings:
                              f"{excerpt(self.sde_sample_freq)}")
         check_switch(f"{at}.normalize", self.normalize)
         check_switch(f"{at}.update_normalization", self.update_normalization)
+        check_switch(f"{at}.frame_differences", self.frame_differences)
         check_switch(f"{at}.recurrent", self.recurrent)
+        if self.frame_differences and self.recurrent:
+            raise ValueError(f"{at}.frame_differences is for the feed-forward network; a recurrent one (recurrent: "
+                             f"true) keeps its own memory of the frames")
         check_count(f"{at}.lstm_hidden", self.lstm_hidden, minimum=1, maximum=4096)
         check_choice(f"{at}.device", self.device, ("cpu", "cuda", "auto"))
         check_count(f"{at}.torch_threads", self.torch_threads, minimum=1, maximum=256)
@@ -386,6 +393,12 @@ def from_dict(data: dict, source: str = "") -> Recipe:
         raise ValueError(f"schedule.imitate: the {recurrent[0]}'s learner is recurrent (ppo.recurrent), and a "
                          f"recurrent learner cannot be cloned from a scripted policy; use imitate: {{}}")
     _check_teachers(recipe)
+    history = int(recipe.game_settings.get("history", 1))
+    differencing = [team for team in ROLES if recipe.ppo_for(team).frame_differences]
+    if differencing and history < 2:
+        section = "ppo" if recipe.ppo.frame_differences else "ppo_chaser"
+        raise ValueError(f"{section}.frame_differences needs two or more observed frames to take differences of, "
+                         f"but game.history is {history}; set game.history: 2 or more, or frame_differences: false")
     held = [team for team in ROLES if not recipe.ppo_for(team).update_normalization
             and team not in dict(recipe.schedule.imitate)]
     if recipe.ppo.normalize and held:

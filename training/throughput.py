@@ -41,7 +41,7 @@ def learning_rate_steps(recipe: Recipe, team: str, rollouts: int, seed: int = 0)
     venv = team_envs.normalized(_venv(recipe, team, seed), recipe)
     settings = recipe.ppo_for(team)
     try:
-        model = ppo.build_model(settings, venv, seed)
+        model = ppo.build_model(settings, venv, seed, game=recipe.game_settings)
         threads = ppo.StageThreads(settings)  # as the phases train
         model.learn(venv.num_envs * settings.n_steps, callback=threads)  # the first rollout also warms everything
         steps = rollouts * venv.num_envs * settings.n_steps

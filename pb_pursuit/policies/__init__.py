@@ -14,8 +14,9 @@ a policy in an env (`pb_pursuit.envs.pilots.Pilot`) refuses one whose role, chas
 from the env's, and shows it observations built in its own frame, velocities and history. The scripted baselines of
 the paper read relative positions in each drone's yaw frame and command no yaw rate. Built in: "random", "pid"
 (chaser), "pursuit" (chaser: PID at four times the gain), "apf" (runner), "straight" (runner). Modules:
-`baselines`, `files` (ONNX exports and SB3 .zip models, and the metadata contract) and `released` (the adapter of
-the authors' released ML-Agents models).
+`baselines`, `files` (ONNX exports and SB3 .zip models, and the metadata contract), `released` (the adapter of
+the authors' released ML-Agents models), `recurrent` (LSTM exports) and `frame_differences` (a network input that
+trained policies may use; their files hold it).
 """
 from __future__ import annotations
 

@@ -7,7 +7,7 @@ import torch
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from pb_pursuit.policies import load
-from pb_pursuit.policies.files import export_sb3
+from pb_pursuit.policies.files import export_sb3, save_sb3
 from pb_pursuit.training import ppo, team_envs
 from pb_pursuit.training.recipe import load_recipe
 
@@ -141,3 +141,40 @@ def test_a_saved_zip_carries_its_contract_and_statistics(tmp_path, runner_venv):
         load(tmp_path / "model.zip", role="chaser", n_chasers=3)
     with pytest.raises(ValueError, match="trained with"):
         load(tmp_path / "model.zip", role="runner", velocities=False)
+
+
+def test_frame_differences_reach_the_network_and_the_onnx_and_zip_files_hold_them(tmp_path):
+    venv = DummyVecEnv([lambda: gym.make("pb_pursuit/Runner-v0", chaser_policy="pid", velocities=True, history=2)])
+    try:
+        recipe = load_recipe("smoke")
+        settings = dataclasses_replace(recipe.ppo, net_arch=(64, 64), frame_differences=True)
+        model = scrambled(ppo.build_model(settings, venv, seed=0, game={"history": 2, "ctrl_hz": 48}), 4)
+        width = venv.observation_space.shape[0]
+        frame = width // 2
+        rng = np.random.default_rng(3)
+        obs = rng.normal(0, 2, (64, width)).astype(np.float32)
+        features = model.policy.extract_features(torch.as_tensor(obs), model.policy.features_extractor)
+        np.testing.assert_allclose(features[:, :width].numpy(), obs)
+        np.testing.assert_allclose(features[:, width:].numpy(), 48.0 * (obs[:, frame:] - obs[:, :frame]), rtol=1e-5)
+        # a change between the frames alone changes the action: the network reads it through the differences
+        moved = obs.copy()
+        moved[:, :frame] -= 0.01
+        expected, _ = model.predict(obs, deterministic=True)
+        assert np.abs(model.predict(moved, deterministic=True)[0] - expected).max() > 1e-3
+        contract = {"role": "runner", "n_chasers": 2, "frame": "yaw", "velocities": True, "history": 2}
+        onnx_path = export_sb3(model, tmp_path / "runner.onnx", **contract)
+        np.testing.assert_allclose(load(onnx_path, role="runner").act(obs), np.clip(expected, -1, 1), atol=1e-5)
+        save_sb3(model, tmp_path / "runner.zip", **contract)
+        np.testing.assert_allclose(load(tmp_path / "runner.zip", role="runner").act(obs), np.clip(expected, -1, 1),
+                                   atol=1e-6)
+    finally:
+        venv.close()
+
+
+def test_frame_differences_need_frames_to_take_differences_of():
+    from pb_pursuit.policies.frame_differences import FrameDifferences
+
+    with pytest.raises(ValueError, match="history >= 2"):
+        FrameDifferences(gym.spaces.Box(-1, 1, (18,)), history=1, rate=48.0)
+    with pytest.raises(ValueError, match="equal frames"):
+        FrameDifferences(gym.spaces.Box(-1, 1, (19,)), history=2, rate=48.0)

@@ -16,11 +16,16 @@ def test_shipped_recipes_load_and_extend_the_paper_recipe():
     assert (paper.schedule.eta, paper.schedule.k_max, paper.schedule.eval_episodes) == (0.1, 10, 500)
     assert paper.schedule.min_phases == 2 and dict(paper.schedule.imitate) == {"chaser": "lead"}
     assert paper.game_settings["history"] == 2  # what the lead teacher reads
+    chaser = paper.ppo_for("chaser")  # the clone's fine-tuning: its motion inputs, little noise, small steps
+    assert (chaser.frame_differences, chaser.log_std_init, chaser.learning_rate) == (True, -2.3, 3e-5)
+    assert not paper.ppo_for("runner").frame_differences and paper.ppo_for("runner").learning_rate == 3e-4
     # quick overrides only what it names: the rest is the paper's
     assert quick.ppo.net_arch == (64, 64) and quick.ppo.clip_range == paper.ppo.clip_range
     assert {**quick.game_settings, "history": 2} == paper.game_settings  # quick: one frame, as it was timed
     assert quick.game_settings["history"] == 1 and dict(quick.schedule.imitate) == {"chaser": "pursuit"}
-    assert quick.schedule.k_max == 2
+    assert quick.schedule.k_max == 2 and not quick.ppo_for("chaser").frame_differences
+    cpc = load_recipe("cpc_tp").ppo_for("chaser")  # a fresh LSTM chaser learns with the runner's settings
+    assert (cpc.frame_differences, cpc.log_std_init, cpc.learning_rate) == (False, -1.0, 3e-4)
 
 
 def write(tmp_path, text, name="r.yaml"):
@@ -53,6 +58,9 @@ def write(tmp_path, text, name="r.yaml"):
     ("name: x\nschedule: {imitation_steps: 0}\n", "schedule.imitation_steps"),
     ("name: x\nppo: {recurrent: true}\nschedule: {imitate: {chaser: pid}}\n", "schedule.imitate"),
     ("name: x\nppo: {update_threads: -1}\n", "ppo.update_threads"),
+    ("name: x\ngame: {history: 1}\nppo_chaser: {frame_differences: true}\n", "ppo_chaser.frame_differences"),
+    ("name: x\ngame: {history: 2}\nppo: {frame_differences: true, recurrent: true}\n", "ppo.frame_differences"),
+    ("name: x\nppo: {frame_differences: 1}\n", "ppo.frame_differences"),
     ("name: x\nppo: {update_normalization: 0}\n", "ppo.update_normalization"),
     ("name: x\nppo_chaser: {update_normalization: false}\n", "ppo_chaser.update_normalization"),
     ("name: x\nppo: {update_normalization: false}\nschedule: {imitate: {chaser: pid}}\n", "ppo.update_normalization"),

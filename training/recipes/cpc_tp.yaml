@@ -8,6 +8,9 @@ game:
   history: 10
 ppo_chaser:
   update_normalization: true  # a fresh LSTM chaser has no clone's statistics to hold
+  frame_differences: false  # the LSTM keeps its own memory of the frames
+  log_std_init: -1.0        # the paper recipe's chaser noise and learning rate are for fine-tuning a clone;
+  learning_rate: 3.0e-4     # a fresh LSTM chaser learns with the runner's
 ppo:
   recurrent: true
   lstm_hidden: 128

@@ -43,8 +43,11 @@ ppo:
   log_std_init: -1.0        # SB3's default 0 (std 1 at vmax) crashes the runner into walls before it learns
   normalize: true
 ppo_chaser:
-  log_std_init: -2.3        # action noise std 0.1 from the clone on: at std 0.37 (the runner's -1) the S1 clone held
-                            # the S2 runner to 81% instead of 59% (deterministic), and PPO trained that weaker chaser
+  frame_differences: true   # the network also reads how each frame changed: the lead clone's action error fell
+                            # from 0.15 to 0.002 (docs/training.md, "Seeing how the runner moves")
+  log_std_init: -2.3        # action noise std 0.1 (the runner's: 0.37): with 0.37 the first lead clone held a runner
+  learning_rate: 3.0e-5     # to 81% instead of 59%; with 0.1 and the runner's 3e-4, PPO undid the clone within
+                            # 40k steps (validation 0.80 -> 0.22), with 3e-5 it kept it (0.81 after 205k)
   update_normalization: false  # SB3 keeps VecNormalize's statistics following the rollouts; the pursuit clone's
                             # inputs then drift: the clone alone, its statistics after 100k steps of its own
                             # rollouts, held the S0 runner to 33.5% instead of 50.5% (docs/training.md)

@@ -6,6 +6,8 @@ name: quick
 description: S0 and two AMS phases on a 15-minute budget
 game:
   history: 1                # the paper recipe's two frames and lead teacher are not yet timed within the 15
+ppo_chaser:
+  frame_differences: false  # one frame: no differences to take
 ppo:
   n_envs: 4
   n_steps: 1024
