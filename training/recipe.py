@@ -394,8 +394,7 @@ def from_dict(data: dict, source: str = "") -> Recipe:
                          f"recurrent learner cannot be cloned from a scripted policy; use imitate: {{}}")
     _check_teachers(recipe)
     history = int(recipe.game_settings.get("history", 1))
-    differencing = [team for team in ROLES if recipe.ppo_for(team).frame_differences]
-    if differencing and history < 2:
+    if history < 2 and any(recipe.ppo_for(team).frame_differences for team in ROLES):
         section = "ppo" if recipe.ppo.frame_differences else "ppo_chaser"
         raise ValueError(f"{section}.frame_differences needs two or more observed frames to take differences of, "
                          f"but game.history is {history}; set game.history: 2 or more, or frame_differences: false")
