@@ -135,8 +135,8 @@ class PursuitEvasionEnv(ParallelEnv):
     """See the module docstring for the MDP.
 
     A step costs the Simulator's step plus a fixed handful of numpy calls whatever the number of agents: the
-    actions are stacked into one command array, every observation frame comes from one `game.ObservationLayout`
-    call and the agents' observations from one gather out of the history, rewards and outcome from
+    actions are stacked into one command array, one `game.ObservationLayout` call advances the history by every
+    drone's new frame and gathers the agents' observations out of it, rewards and outcome come from
     `game.Referee.judge`.
     """
 
@@ -258,7 +258,8 @@ class PursuitEvasionEnv(ParallelEnv):
         self.perturbations.started(self.sim)
         pos = self.sim.positions
         self._history.start(self._frames())
-        return self._observations(self.agents), self._infos(pos, self.agents)
+        return self._observations(self.agents, self._history.frames.reshape(-1)[self._gather]), \
+            self._infos(pos, self.agents)
 
     def step(self, actions):
         live = self.agents
@@ -276,8 +277,7 @@ class PursuitEvasionEnv(ParallelEnv):
         truncations = dict.fromkeys(live, result.outcome == "timeout")
         for k in crashed:
             terminations[self.possible_agents[k]] = True
-        self._frames(out=self._history.advance())
-        observations = self._observations(live)
+        observations = self._observations(live, self._advance_history())
         infos = self._infos(pos, live)
         if ended:
             for a in live:
@@ -396,8 +396,15 @@ class PursuitEvasionEnv(ParallelEnv):
             out = np.empty((self.config.n_drones, self._layout.width))
         return self._layout.frames_from_rows(self.target, self.sim.rows, out)
 
-    def _observations(self, agents):
-        flat = self._history.frames.reshape(-1)[self._gather]  # a fresh array: later steps do not change it
+    def _advance_history(self) -> np.ndarray:
+        """The history advanced by this step's frames; every agent's observation entries out of it (a fresh
+        array: later steps do not change it), at the flat indices of ``_gather``."""
+        if self.perturbations.corrupts_observations:
+            self._frames(out=self._history.advance())
+            return self._history.frames.reshape(-1)[self._gather]
+        return self._layout.advance_from_rows(self.target, self.sim.rows, self._history, self._gather)
+
+    def _observations(self, agents, flat):
         return {agent: flat[self._obs_slice[agent]] for agent in agents}
 
     def _infos(self, pos, agents):

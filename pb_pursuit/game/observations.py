@@ -57,6 +57,14 @@ class ObservationLayout:
         _write_frames_from_rows(self._head, self._tail, rows, target, self.rotates, out)
         return out
 
+    def advance_from_rows(self, target, rows, history: FrameHistory, gather) -> np.ndarray:
+        """`history.advance()` with the new frames from the Simulator's state rows (n, 13) written into it, then
+        the entries at the flat indices ``gather`` of the history, all in one compiled call (the env's hot path,
+        where each separate call would start from cold caches after the physics step): a fresh float32 array."""
+        out = np.empty(len(gather), dtype=history.frames.dtype)
+        _advance_and_gather(self._head, self._tail, rows, target, self.rotates, history.frames, gather, out)
+        return out
+
 
 @numba.njit(cache=True)
 def _write_frames(head, tail, pos, vel, target, yaws, rotate, out):
@@ -86,6 +94,20 @@ def _write_frames_from_rows(head, tail, rows, target, rotate, out):
     if rotate:
         yaw_readout(rows, yaws)
     _write_frames(head, tail, pos, vel, target, yaws, rotate, out)
+
+
+@numba.njit(cache=True)
+def _advance_and_gather(head, tail, rows, target, rotate, frames, gather, out):
+    n, length = frames.shape[0], frames.shape[1]
+    for i in range(n):
+        for k in range(length - 1):
+            frames[i, k, :] = frames[i, k + 1, :]
+    newest = np.empty((n, frames.shape[2]))
+    _write_frames_from_rows(head, tail, rows, target, rotate, newest)
+    frames[:, length - 1, :] = newest
+    flat = frames.ravel()
+    for k in range(gather.shape[0]):
+        out[k] = flat[gather[k]]
 
 
 class FrameHistory:

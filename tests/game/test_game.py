@@ -152,6 +152,26 @@ def test_yaw_frame_history_and_velocity_options(make_game):
     assert newest[3:6] == pytest.approx([0, -2, 0], abs=1e-4)  # the chaser to its right
 
 
+def test_each_observation_stacks_the_true_frames_of_the_last_steps(make_game):
+    env = make_game(n_chasers=2, velocities=True, history=3)
+    layout = game.ObservationLayout(env.config)
+    obs, _ = env.reset(seed=5)
+    rng = np.random.default_rng(0)
+    truth, shown = [], []
+    for _ in range(6):
+        state = env.state
+        truth.append(layout.frames(env.target, state.pos, state.vel, state.rpy[:, 2]))
+        frames = np.stack(([truth[0]] * 2 + truth)[-3:], axis=1)  # (n, 3 frames, width), the first repeated
+        for k, agent in enumerate(env.possible_agents):
+            width = env.config.frame_width("runner" if k == 0 else "chaser")
+            assert obs[agent] == pytest.approx(frames[k, :, :width].ravel(), abs=1e-5)
+        shown.append((obs, {agent: value.copy() for agent, value in obs.items()}))
+        obs, *_ = env.step({agent: rng.uniform(-1, 1, 4) for agent in env.agents})
+    for returned, copy in shown:  # later steps never write into observations already handed out
+        assert all(np.array_equal(returned[agent], copy[agent]) for agent in copy)
+    env.close()
+
+
 def test_parallel_api_and_seed_tests():
     parallel_api_test(pursuit_evasion_v0.parallel_env(n_chasers=2, max_steps=60), num_cycles=80)
     parallel_seed_test(lambda: pursuit_evasion_v0.parallel_env(n_chasers=1, max_steps=30))
