@@ -258,8 +258,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self.perturbations.started(self.sim)
         pos = self.sim.positions
         self._history.start(self._frames())
-        return self._observations(self.agents, self._history.frames.reshape(-1)[self._gather]), \
-            self._infos(pos, self.agents)
+        return self._observations(self.agents, self._gathered()), self._infos(pos, self.agents)
 
     def step(self, actions):
         live = self.agents
@@ -397,12 +396,16 @@ class PursuitEvasionEnv(ParallelEnv):
         return self._layout.frames_from_rows(self.target, self.sim.rows, out)
 
     def _advance_history(self) -> np.ndarray:
-        """The history advanced by this step's frames; every agent's observation entries out of it (a fresh
-        array: later steps do not change it), at the flat indices of ``_gather``."""
+        """The history advanced by this step's frames, then `_gathered` (in one call on the common path)."""
         if self.perturbations.corrupts_observations:
             self._frames(out=self._history.advance())
-            return self._history.frames.reshape(-1)[self._gather]
+            return self._gathered()
         return self._layout.advance_from_rows(self.target, self.sim.rows, self._history, self._gather)
+
+    def _gathered(self) -> np.ndarray:
+        """Every agent's observation entries out of the history, at the flat indices of ``_gather``: a fresh
+        array, which later steps do not change."""
+        return self._history.frames.reshape(-1)[self._gather]
 
     def _observations(self, agents, flat):
         return {agent: flat[self._obs_slice[agent]] for agent in agents}
