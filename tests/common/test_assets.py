@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 import pytest
-from pupil_apriltags import Detector
+
+from pb_pursuit.common.apriltag_detector import detector
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -24,7 +25,7 @@ def test_target_box_shows_tag36h11_id0_on_each_side_face(make_sim, side):
     _, _, rgb, _, _ = p.getCameraImage(400, 400, view, proj, renderer=p.ER_TINY_RENDERER,
                                        physicsClientId=sim.client)
     gray = np.asarray(rgb, dtype=np.uint8).reshape(400, 400, 4)[..., :3].mean(axis=2).astype(np.uint8)
-    tags = Detector(families="tag36h11").detect(gray)
+    tags = detector("tag36h11").detect(gray)
     assert [t.tag_id for t in tags] == [0]
     corners = tags[0].corners
     side_px = np.mean(np.linalg.norm(corners - np.roll(corners, 1, axis=0), axis=1))

@@ -9,10 +9,10 @@ import cv2
 import numpy as np
 import pytest
 from pettingzoo.test.render_test import collect_render_results
-from pupil_apriltags import Detector
 
 from pb_pursuit import game, pursuit_evasion_v0
 from pb_pursuit.cli import main
+from pb_pursuit.common.apriltag_detector import detector
 from pb_pursuit.core.camera import Camera
 
 SMALL = Camera.overlooking(width=160, height=120)
@@ -72,7 +72,7 @@ def test_target_box_is_red_with_its_apriltag(make_sim):
     # Close up, the side face's tag decodes: the texture is in the rendered image, not only in the PNG.
     close = Camera(eye=(1.5, -0.45, 0.1), target=(1.5, -1.0, 0.1), fov=np.radians(40), width=320, height=320)
     gray = cv2.cvtColor(sim.render(close), cv2.COLOR_RGB2GRAY)
-    assert [tag.tag_id for tag in Detector(families="tag36h11").detect(gray)] == [0]
+    assert [tag.tag_id for tag in detector("tag36h11").detect(gray)] == [0]
 
 
 @pytest.mark.parametrize("kwargs, match", [

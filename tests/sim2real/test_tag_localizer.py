@@ -72,8 +72,7 @@ def test_bench_tags_reports_detection_time_and_error(tmp_path):
     import subprocess
     import sys
 
-    # as a user runs it, in a process of its own: twice, in-process at the end of the whole suite, the test
-    # process died of an abort in native code that no run of this file alone has shown
+    # as a user runs it, in a process of its own
     out = tmp_path / "tags.json"
     done = subprocess.run([sys.executable, "-m", "pb_pursuit.cli", "bench", "--tags", "--json", str(out)],
                           capture_output=True, text=True, timeout=600)
