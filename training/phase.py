@@ -215,14 +215,16 @@ def warm_learner(recipe: Recipe, source: Path, venv, seed: int, tensorboard_log:
     statistics = load_statistics(source / STATISTICS)
     previous = _load(settings, source / MODEL, None)
     old_width, new_width = previous.observation_space.shape[0], venv.observation_space.shape[0]
-    index = None
+    weights = None  # where the old network's inputs go in the new one's, when the observations are wider
     if old_width != new_width:
-        index = ppo.input_index(old_width, new_width, int(recipe.game_settings.get("history", 1)), keep=3)
+        history = int(recipe.game_settings.get("history", 1))
         if statistics is not None:
+            index = ppo.input_index(old_width, new_width, history, keep=3)
             statistics = ppo.widen_statistics(statistics, index, new_width)
+        weights = ppo.network_input_index(old_width, new_width, history, settings.frame_differences)
     venv = team_envs.normalized(venv, recipe, statistics, training=settings.update_normalization)
     model = ppo.build_model(settings, venv, seed, tensorboard_log=tensorboard_log, game=recipe.game_settings)
-    ppo.warm_start(model, previous.policy.state_dict(), index)
+    ppo.warm_start(model, previous.policy.state_dict(), weights)
     return model, venv
 
 

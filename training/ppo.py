@@ -110,6 +110,15 @@ def input_index(old_width: int, new_width: int, history: int, keep: int) -> np.n
     return np.array(index)
 
 
+def network_input_index(old_width: int, new_width: int, history: int, frame_differences: bool,
+                        keep: int = 3) -> np.ndarray:
+    """`input_index` for the network's first layer: its inputs are the observation's ``history`` frames, and
+    with ``frame_differences`` then the ``history - 1`` difference frames of the same layout
+    (`pb_pursuit.policies.frame_differences.FrameDifferences`), each frame widened alike."""
+    frames = 2 * history - 1 if frame_differences else history
+    return input_index(old_width // history * frames, new_width // history * frames, frames, keep)
+
+
 def warm_start(model, state_dict: dict, index: np.ndarray | None) -> None:
     """Load ``state_dict`` (of the team's last policy) into ``model``; with ``index`` (`input_index`), the old
     network's input weights go to those columns of the wider first layers and the new columns start at zero,
