@@ -78,6 +78,26 @@ def test_widening_keeps_the_actions_of_the_runner_trained_alone(runner_venv):
         alone.close()
 
 
+def test_widening_with_frame_differences_keeps_the_actions():
+    recipe = load_recipe("smoke")
+    settings = dataclasses_replace(recipe.ppo, frame_differences=True)
+    game = {"history": 2, "ctrl_hz": 48}
+    alone = DummyVecEnv([lambda: gym.make("pb_pursuit/RunnerNav-v0", velocities=True, history=2)])
+    chased = DummyVecEnv([lambda: gym.make("pb_pursuit/Runner-v0", chaser_policy="pid", velocities=True, history=2)])
+    try:
+        small = scrambled(ppo.build_model(settings, alone, seed=0, game=game), 5)
+        wide = ppo.build_model(settings, chased, seed=1, game=game)
+        ppo.warm_start(wide, small.policy.state_dict(), ppo.network_input_index(12, 24, 2, frame_differences=True))
+        rng = np.random.default_rng(2)
+        full = rng.normal(0, 2, (64, 24)).astype(np.float32)
+        a_small, _ = small.predict(full[:, ppo.input_index(12, 24, history=2, keep=3)], deterministic=True)
+        np.testing.assert_allclose(wide.predict(full, deterministic=True)[0], a_small, atol=1e-5)
+        assert np.abs(a_small).max() > 0.1  # the network acts: the parity is not of zeros
+    finally:
+        alone.close()
+        chased.close()
+
+
 def test_input_index_with_history_moves_every_frame():
     # two frames of [target, velocity] -> two frames of [target, 2 chasers, velocity]
     np.testing.assert_array_equal(ppo.input_index(12, 24, history=2, keep=3),
