@@ -120,7 +120,7 @@ def network_input_index(old_width: int, new_width: int, history: int, frame_diff
 
 
 def warm_start(model, state_dict: dict, index: np.ndarray | None) -> None:
-    """Load ``state_dict`` (of the team's last policy) into ``model``; with ``index`` (`input_index`), the old
+    """Load ``state_dict`` (of the team's last policy) into ``model``; with ``index`` (`network_input_index`), the old
     network's input weights go to those columns of the wider first layers and the new columns start at zero,
     so the warm-started policy acts exactly as before until it learns to use the new inputs."""
     own = model.policy.state_dict()
