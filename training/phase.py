@@ -68,7 +68,7 @@ class _PhaseCallback(BaseCallback):
     def __init__(self, save, recipe: Recipe, phase: Phase, episodes: dict, every: int, on_progress=None,
                  validate=None, validations: list | None = None):
         super().__init__()
-        self.save, self.rule, self.phase = save, recipe.phase, phase
+        self.save, self.rule, self.phase = save, recipe.phase_for(phase.team), phase
         self.episodes, self.every, self.on_progress = episodes, every, on_progress
         self.validate, self.validations = validate, validations if validations is not None else []
         self.next_save = self.next_validation = None

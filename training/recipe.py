@@ -11,7 +11,9 @@ or path) and overrides it key by key, so that ``quick`` and ``smoke`` say only h
   chaser phases (`Recipe.ppo_for`): the learner's keys, not those the envs share (``CHASER_SHARED``).
 - ``schedule``: Algorithm 1 (`ScheduleSettings`): kind, S0's budget, which team goes first, k_max, eta, the
   evaluation, checkpoints.
-- ``phase``: when one phase ends (`PhaseRule`).
+- ``phase``: when one phase ends (`PhaseRule`); ``phase_runner`` and ``phase_chaser`` override some of it for
+  that team's phases (`Recipe.phase_for`): a runner phase's returns are bimodal (a capture costs about ten
+  times what a reach pays), so its window means wander more than a chaser phase's.
 - ``sweep``: ``{"section.key": [values]}``: the recipe is a set of independent runs, one per value (one key
   only), run side by side by `pb_pursuit.training.sweep`; each variant is checked like a recipe of its own.
 
@@ -254,6 +256,8 @@ class Recipe:
     schedule: ScheduleSettings = ScheduleSettings()
     phase: PhaseRule = PhaseRule()
     ppo_chaser: tuple = ()  # (key, value) overrides of ppo for the chaser phases
+    phase_runner: tuple = ()  # (key, value) overrides of phase for the runner's phases
+    phase_chaser: tuple = ()  # and for the chasers'
     sweep: tuple = ()  # ("section.key", (values...)) or ()
     source: str = ""
 
@@ -268,11 +272,18 @@ class Recipe:
             return dataclasses.replace(self.ppo, **dict(self.ppo_chaser))
         return self.ppo
 
+    def phase_for(self, team: str) -> PhaseRule:
+        """When ``team``'s phases end: ``phase``, with ``phase_runner`` or ``phase_chaser`` laid over it."""
+        overrides = self.phase_runner if team == "runner" else self.phase_chaser
+        return dataclasses.replace(self.phase, **dict(overrides)) if overrides else self.phase
+
     def as_dict(self) -> dict:
         """The recipe as plain data (what the manifest records and `from_dict` reads back)."""
         data = dataclasses.asdict(self)
         data["game"] = dict(self.game)
         data["ppo_chaser"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.ppo_chaser}
+        for team in ROLES:
+            data[f"phase_{team}"] = dict(getattr(self, f"phase_{team}"))
         data["schedule"]["opponents"] = dict(self.schedule.opponents)
         data["schedule"]["imitate"] = dict(self.schedule.imitate)
         data["schedule"]["phases"] = [dict(p) for p in self.schedule.phases]
@@ -303,7 +314,8 @@ class Recipe:
 
 
 SECTIONS = {"shaping": ShapingSettings, "ppo": PPOSettings, "schedule": ScheduleSettings, "phase": PhaseRule}
-TOP_KEYS = ("name", "description", "seed", "extends", "game", "sweep", "ppo_chaser") + tuple(SECTIONS)
+TEAM_PHASES = tuple(f"phase_{team}" for team in ROLES)
+TOP_KEYS = ("name", "description", "seed", "extends", "game", "sweep", "ppo_chaser") + TEAM_PHASES + tuple(SECTIONS)
 # PPO keys both teams share: the envs' (how many, their discount and scaling) and the machine's
 CHASER_SHARED = ("n_envs", "gamma", "normalize", "device", "torch_threads", "update_threads")
 
@@ -385,9 +397,15 @@ def from_dict(data: dict, source: str = "") -> Recipe:
     if "net_arch" in chaser and isinstance(chaser["net_arch"], list):
         chaser["net_arch"] = tuple(chaser["net_arch"])
     dataclasses.replace(sections["ppo"], **chaser).check("ppo_chaser")
+    team_phases = {}
+    for key in TEAM_PHASES:
+        overrides = dict(check_keys(key, data.get(key) or {}, [f.name for f in dataclasses.fields(PhaseRule)],
+                                    f"{key}."))
+        dataclasses.replace(sections["phase"], **overrides).check(key)
+        team_phases[key] = tuple(sorted(overrides.items()))
     recipe = Recipe(name=data["name"], description=data.get("description", ""), seed=seed,
                     game=tuple(sorted(game.items())), sweep=_sweep(data.get("sweep") or {}), source=source,
-                    ppo_chaser=tuple(sorted(chaser.items())), **sections)
+                    ppo_chaser=tuple(sorted(chaser.items())), **team_phases, **sections)
     recurrent = [team for team, _ in recipe.schedule.imitate if recipe.ppo_for(team).recurrent]
     if recurrent:
         raise ValueError(f"schedule.imitate: the {recurrent[0]}'s learner is recurrent (ppo.recurrent), and a "

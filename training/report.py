@@ -129,6 +129,9 @@ def _markdown(run: RunDirectory) -> str:
              f"- stop: {manifest['stop'] or 'still running'}"
              f" (eta {recipe.schedule.eta}, k_max {recipe.schedule.k_max})",
              f"- success rates over {recipe.schedule.eval_episodes} deterministic episodes on "
-             f"`{recipe.schedule.eval_scenario}` (S0: the runner alone on `random`)", ""]
-    lines += [markdown_table(rows), "", *figure_links()]
+             f"`{recipe.schedule.eval_scenario}` (S0: the runner alone on `random`)"]
+    for change in manifest.get("amendments", []):
+        settings = ", ".join(f"`{key}` {change['was'].get(key)} -> {value}" for key, value in change["set"].items())
+        lines.append(f"- amended after {change['after_phase'] or 'the start'}: {settings}")
+    lines += ["", markdown_table(rows), "", *figure_links()]
     return "\n".join(lines)

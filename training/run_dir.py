@@ -8,6 +8,11 @@
     RUN/tensorboard/          SB3's TensorBoard logs
     RUN/report.md, *.png      the run's report (`pb_pursuit.training.report`)
 
+A run keeps the recipe it started with, but for when its phases end: `RunDirectory.amend` changes the sections
+``phase``, ``phase_runner`` and ``phase_chaser`` for the phases not yet finished (the manifest's ``amendments``
+say what changed, from which phase, and what it replaced), so that a long run whose stop rule proves too eager
+or too patient goes on without training its finished phases again.
+
 Every file is written under a temporary name and renamed, and a phase counts as finished only once the
 manifest lists it, which is written last: a kill between any two writes leaves either the old state or the
 new one. Statistics are .npz read with ``allow_pickle=False``; models are SB3 zips, whose weights torch reads
@@ -22,10 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from pb_pursuit.common.atomic_write import atomic_path, write_json
-from pb_pursuit.training.recipe import Recipe, from_dict
+from pb_pursuit.training.recipe import TEAM_PHASES, Recipe, from_dict
 
 MANIFEST = "manifest.json"
 FORMAT = 1
+AMENDABLE = ("phase",) + TEAM_PHASES  # when phases end and what they hand on; not what they learn
 
 
 def commit() -> str:
@@ -82,6 +88,34 @@ class RunDirectory:
     @property
     def recipe(self) -> Recipe:
         return from_dict(self.manifest["recipe"], source=self.manifest.get("recipe_source", ""))
+
+    def amend(self, settings: dict) -> None:
+        """Change ``settings`` ({"phase_runner.window": 3000, ...}, keys of the `AMENDABLE` sections) for the phases
+        not yet finished, the one in progress included; recorded in the manifest's ``amendments``. ValueError
+        naming the key, and nothing changed, for another section, an unknown key, a bad value or a finished run."""
+        if self.manifest["finished"]:
+            raise ValueError(f"the run in {self.root} has finished ({self.manifest['stop']}): nothing left to amend")
+        data = json.loads(json.dumps(self.manifest["recipe"]))
+        was = {}
+        for key, value in settings.items():
+            section, _, field = str(key).partition(".")
+            if section not in AMENDABLE or not field:
+                raise ValueError(f"cannot amend {key!r}: a run that has begun changes only when its phases end, "
+                                 f"SECTION.KEY with SECTION one of {', '.join(AMENDABLE)} (the other sections "
+                                 f"decide what its finished phases learnt)")
+            values = data.setdefault(section, {})
+            was[key] = values.get(field)
+            values[field] = value
+        try:
+            from_dict(data, source=self.manifest.get("recipe_source", ""))
+        except ValueError as exc:
+            raise ValueError(f"cannot amend the run in {self.root}: {exc}") from None
+        finished = [p["phase"] for p in self.manifest["phases"]]
+        self.manifest["recipe"] = data
+        self.manifest.setdefault("amendments", []).append(
+            {"after_phase": finished[-1] if finished else None, "set": dict(settings), "was": was,
+             "commit": commit()})
+        self.save_manifest()
 
     def save_manifest(self) -> None:
         write_json(self.root / MANIFEST, self.manifest)

@@ -53,18 +53,24 @@ OTHER = {"runner": "chaser", "chaser": "runner"}
 
 
 def train(config=None, out=None, resume=None, progress=None, workers: int | None = None,
-          cold_start_from=None) -> RunDirectory:
+          cold_start_from=None, amend: dict | None = None) -> RunDirectory:
     """Run the recipe ``config`` (a name or YAML path) into the new directory ``out``, or continue the run
     in ``resume``; returns the run directory. ``progress(phase_name, steps_done, budget)`` hears of progress.
     ``cold_start_from`` (a new run only) is a run whose S0 this one adopts instead of training its own.
+    ``amend`` (a resumed run only) changes when its remaining phases end (`RunDirectory.amend`).
     SIGTERM and Ctrl-C stop the run with a checkpoint of the phase that was learning (a second one at once,
     from the last checkpoint), and ``resume`` continues from it."""
     if (config is None) == (resume is None):
         raise ValueError("give either a recipe (config) and out, or resume=RUN_DIR")
+    if amend and resume is None:
+        raise ValueError("amend goes with a resumed run; a new run takes its settings from its recipe")
     if resume is not None:
         if cold_start_from is not None:
             raise ValueError("cold_start_from goes with a new run; a resumed run keeps the cold start it had")
-        return train_recipe(RunDirectory.open(resume).recipe, resume, True, progress, workers)
+        run = RunDirectory.open(resume)
+        if amend:
+            run.amend(amend)
+        return train_recipe(run.recipe, resume, True, progress, workers)
     if out is None:
         raise ValueError("out (the new run directory) is needed with a recipe")
     recipe = load_recipe(config)
@@ -108,14 +114,12 @@ def _schedule(run: RunDirectory, recipe: Recipe, progress, workers) -> None:
         phase = Phase("S0", "runner", None, 0, schedule.cold_start_steps, stop_rule=False)
         _run_phase(run, recipe, phase, progress, workers, evaluate_in=("random", 0))
         _widen_cold_start(run, recipe, n_chasers)
-    budget = recipe.phase.max_steps
-    if schedule.kind == "direct":
-        budget = schedule.direct_steps or recipe.ppo.rollout
     for k, (team, opponent, last_phase) in enumerate(_phases(run, recipe), start=1):
-        previous = run.last_of(team)
+        previous, rule = run.last_of(team), recipe.phase_for(team)
+        budget = (schedule.direct_steps or recipe.ppo.rollout) if schedule.kind == "direct" else rule.max_steps
         phase = Phase(f"S{k}", team, opponent, n_chasers, budget, stop_rule=schedule.kind != "direct",
                       warm_from=None if previous is None else str(Path(previous["policy"]).parent),
-                      select_best=recipe.phase.select == "best" and schedule.kind != "direct")
+                      select_best=rule.select == "best" and schedule.kind != "direct")
         # a "direct" run's turns are short: only its last is evaluated
         evaluated = schedule.kind != "direct" or last_phase
         record = _run_phase(run, recipe, phase, progress, workers,

@@ -37,7 +37,7 @@ class Validator:
     def __init__(self, recipe: Recipe, phase, checkpoint: Path, contract: dict):
         self.recipe, self.phase, self.contract = recipe, phase, contract
         self.folder = Path(checkpoint) / BEST
-        self.episodes = recipe.phase.validate_episodes
+        self.episodes = recipe.phase_for(phase.team).validate_episodes
 
     def best(self) -> dict | None:
         """{"steps", "score"} of the best policy kept so far, or None."""

@@ -21,6 +21,9 @@ def register(sub) -> None:
     parser.add_argument("--cold-start-from", metavar="RUN", help="adopt the S0 of the run in RUN (trained by a "
                                                                  "recipe with the same game, shaping, PPO "
                                                                  "settings and seed) instead of training one")
+    parser.add_argument("--amend", metavar="SECTION.KEY=VALUE", action="append", default=[],
+                        help="with --resume: change when the remaining phases end, e.g. phase_runner.window=3000 "
+                             "(sections phase, phase_runner, phase_chaser; recorded in the manifest)")
     parser.add_argument("--workers", type=int, help="processes for the evaluations (default: every core); for a "
                                                     "sweep, the runs trained side by side (default 1)")
     parser.add_argument("--backend", default="local", choices=("local", "ray"), help="a sweep's runs on this "
@@ -48,6 +51,21 @@ class _PhaseBars:
         self.bar.update(self.tasks[phase], completed=min(done, budget))
 
 
+def _amendments(items: list[str]) -> dict:
+    """{"section.key": value} from the ``--amend SECTION.KEY=VALUE`` arguments, each value read as YAML."""
+    from pb_pursuit.common.yaml_files import parse_yaml_value
+
+    amend = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--amend takes SECTION.KEY=VALUE, e.g. phase_runner.window=3000; got {item!r}")
+        if key in amend:
+            raise ValueError(f"--amend {key} is given twice")
+        amend[key] = parse_yaml_value(text, f"--amend {key}")
+    return amend
+
+
 def _sweep(args, out) -> int:
     from pb_pursuit.training.sweep import run_sweep
 
@@ -71,18 +89,22 @@ def run(args) -> int:
             raise ValueError("--out goes with --config; a resumed run continues in its own directory")
         if args.workers is not None:
             check_count("--workers", args.workers, minimum=1, maximum=MAX_WORKERS)
+        amend = _amendments(args.amend)
+        if amend and args.resume is None:
+            raise ValueError("--amend goes with --resume; a new run takes its settings from its recipe")
         out = args.out
         recipe = load_recipe(args.config) if args.config is not None else None
         if recipe is not None and out is None:
             out = str(Path("runs") / recipe.name)
         if (recipe is not None and recipe.sweep) or (args.resume and (Path(args.resume) / SWEEP).is_file()):
-            if args.cold_start_from is not None:
-                raise ValueError("--cold-start-from goes with one run, not with a sweep's runs")
+            if args.cold_start_from is not None or amend:
+                raise ValueError(f"{'--cold-start-from' if args.cold_start_from else '--amend'} goes with one run, "
+                                 f"not with a sweep's runs")
             return _sweep(args, out)
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), _RateColumn(),
                       TimeRemainingColumn(), console=console, transient=True) as bar:
             directory = train(args.config, out=out, resume=args.resume, progress=_PhaseBars(bar),
-                              workers=args.workers, cold_start_from=args.cold_start_from)
+                              workers=args.workers, cold_start_from=args.cold_start_from, amend=amend)
     except KeyboardInterrupt:
         where = args.resume or out
         console.print(f"[yellow]stopped; continue with: pb-pursuit train --resume {where}[/yellow]")

@@ -55,3 +55,15 @@ def read_yaml(path: str | Path, what: str):
     if data is None:
         raise ValueError(f"{what} file {path} is empty; write the settings, or pass 'none'")
     return data
+
+
+def parse_yaml_value(text: str, what: str):
+    """A scalar written as YAML on a command line (``3000``, ``best``, ``1.0e-4``); ValueError naming ``what``
+    for anything else (a mapping, a list, a syntax error)."""
+    try:
+        value = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a safe loader, stricter still)
+    except yaml.YAMLError:
+        raise ValueError(f"{what}: {excerpt(text)} is not a YAML value") from None
+    if isinstance(value, (dict, list)) or value is None:
+        raise ValueError(f"{what}: give one number or word, got {excerpt(text)}")
+    return value

@@ -47,7 +47,12 @@ CONFIG = __import__("pathlib").Path(__file__).resolve().parents[2] / "sim2real" 
                                   ["fly", "--config", "missing.yaml"], ["bench", "--drones", "1"],
                                   ["ship", "nowhere", "ams"],
                                   ["train", "--config", "smoke", "--cold-start-from", "nowhere"],
-                                  ["train", "--resume", "nowhere", "--cold-start-from", "nowhere"]])
+                                  ["train", "--resume", "nowhere", "--cold-start-from", "nowhere"],
+                                  ["train", "--config", "smoke", "--amend", "phase.window=3"],
+                                  ["train", "--resume", "nowhere", "--amend", "phase.window"],
+                                  ["train", "--resume", "nowhere", "--amend", "phase.window=[3]"],
+                                  ["train", "--resume", "nowhere", "--amend", "phase.window=3",
+                                   "--amend", "phase.window=4"]])
 def test_bad_names_and_paths_are_refused_with_status_2(tmp_path, monkeypatch, capsys, argv):
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 2

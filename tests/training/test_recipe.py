@@ -107,3 +107,16 @@ def test_the_chaser_phases_may_learn_with_settings_of_their_own(tmp_path):
                         ("ppo_chaser: {n_epochs: 0}\n", "ppo_chaser.n_epochs")):
         with pytest.raises(ValueError, match=named.replace(".", r"\.")):
             load_recipe(write(tmp_path, "extends: smoke\nname: x\n" + text))
+
+
+def test_each_team_s_phases_may_end_by_a_rule_of_their_own(tmp_path):
+    recipe = load_recipe(write(tmp_path, "extends: smoke\nname: x\nphase_runner: {window: 30, max_steps: 2048}\n"))
+    assert (recipe.phase_for("runner").window, recipe.phase_for("runner").max_steps) == (30, 2048)
+    assert recipe.phase_for("runner").min_episodes == recipe.phase.min_episodes == 10  # the rest from phase
+    assert recipe.phase_for("chaser") == recipe.phase and recipe.phase.window == 5
+    assert from_dict(recipe.as_dict()).phase_for("runner") == recipe.phase_for("runner")  # the manifest's copy
+    for text, named in (("phase_chaser: {window: 0}\n", "phase_chaser.window"),
+                        ("phase_runner: {windw: 3}\n", "phase_runner.windw"),
+                        ("phase_runner: {select: first}\n", "phase_runner.select")):
+        with pytest.raises(ValueError, match=named.replace(".", r"\.")):
+            load_recipe(write(tmp_path, "extends: smoke\nname: x\n" + text))

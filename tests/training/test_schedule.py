@@ -14,7 +14,8 @@ import pytest
 from pb_pursuit.cli import main
 from pb_pursuit.eval import evaluate
 from pb_pursuit.policies import load
-from pb_pursuit.training.report import FIGURES
+from pb_pursuit.training.recipe import load_recipe
+from pb_pursuit.training.report import FIGURES, write_report
 from pb_pursuit.training.run_dir import RunDirectory, load_episodes
 from pb_pursuit.training.schedule import train
 from pb_pursuit.training.ship import ship
@@ -237,3 +238,32 @@ def test_a_phase_hands_on_its_best_validated_policy_not_its_last(tmp_path, monke
     handed_on = (run.root / "phases/S1/chaser.onnx").read_bytes()
     assert handed_on == exported[0] != exported[1024]  # the starting policy, though training went on
     assert (run.root / "chaser.onnx").read_bytes() == handed_on
+
+
+def test_an_amended_run_ends_its_remaining_phases_by_the_new_rule(smoke_run, tmp_path):
+    root = tmp_path / "amended"
+    run = RunDirectory.create(root, load_recipe("smoke"), environment={})
+    run.manifest["cold_start_from"] = str(smoke_run.root)  # S0 taken over: only S1 trains here
+    run.save_manifest()
+    before = (root / "manifest.json").read_bytes()
+    for amend, named in (({"ppo.learning_rate": 1e-3}, "SECTION.KEY with SECTION one of phase"),
+                         ({"phase_chaser.windw": 3}, "phase_chaser.windw"),
+                         ({"phase_chaser.max_steps": 0}, "phase_chaser.max_steps"),
+                         ({"phase": 3}, "SECTION.KEY")):
+        with pytest.raises(ValueError, match=named):
+            train(resume=root, amend=amend)
+        assert (root / "manifest.json").read_bytes() == before  # nothing half-applied
+    amended = train(resume=root, amend={"phase_chaser.max_steps": 1536, "phase.validate_every": 1024})
+    s1 = amended.finished("S1")  # rollouts of 512 steps: 2 envs x 128 steps x 2 chasers
+    assert s1["steps"] == 1536 and s1["stop"] == "budget"  # the smoke recipe's budget is 1024
+    assert [steps for steps, _ in s1["validations"]] == [0, 1024, 1536]  # the smoke recipe's: every 512
+    assert amended.manifest["amendments"] == [
+        {"after_phase": None, "set": {"phase_chaser.max_steps": 1536, "phase.validate_every": 1024},
+         "was": {"phase_chaser.max_steps": None, "phase.validate_every": 512}, "commit": s1["commit"]}]
+    assert amended.recipe.phase_for("chaser").max_steps == 1536 and amended.recipe.phase_for("runner").max_steps == 1024
+    write_report(amended)
+    assert "amended after the start: `phase_chaser.max_steps` None -> 1536" in (root / "report.md").read_text()
+    with pytest.raises(ValueError, match="has finished"):
+        train(resume=root, amend={"phase.window": 3})
+    with pytest.raises(ValueError, match="goes with a resumed run"):
+        train("smoke", out=tmp_path / "new", amend={"phase.window": 3})
