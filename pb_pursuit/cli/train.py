@@ -90,8 +90,6 @@ def run(args) -> int:
         if args.workers is not None:
             check_count("--workers", args.workers, minimum=1, maximum=MAX_WORKERS)
         amend = _amendments(args.amend)
-        if amend and args.resume is None:
-            raise ValueError("--amend goes with --resume; a new run takes its settings from its recipe")
         out = args.out
         recipe = load_recipe(args.config) if args.config is not None else None
         if recipe is not None and out is None:
