@@ -50,6 +50,7 @@ from pb_pursuit.training.validation import evaluation_game
 
 log = logging.getLogger(__name__)
 OTHER = {"runner": "chaser", "chaser": "runner"}
+COLD_START_PHASES = ("S0", "S0+")  # what a run adopting another run's cold start copies from it
 
 
 def train(config=None, out=None, resume=None, progress=None, workers: int | None = None,
@@ -109,8 +110,9 @@ def _schedule(run: RunDirectory, recipe: Recipe, progress, workers) -> None:
         return
     schedule, n_chasers = recipe.schedule, int(recipe.game_settings.get("n_chasers", 2))
     if schedule.cold_start_steps:
-        if run.manifest.get("cold_start_from"):
-            _adopt_cold_start(run, RunDirectory.open(run.manifest["cold_start_from"]))
+        source = run.manifest.get("cold_start_from")
+        if source and any(run.finished(name) is None for name in COLD_START_PHASES):  # once copied, not needed
+            _adopt_cold_start(run, RunDirectory.open(source))
         phase = Phase("S0", "runner", None, 0, schedule.cold_start_steps, stop_rule=False)
         _run_phase(run, recipe, phase, progress, workers, evaluate_in=("random", 0))
         _widen_cold_start(run, recipe, n_chasers)
@@ -254,7 +256,7 @@ def _cold_start_source(recipe: Recipe, source_dir) -> RunDirectory:
 
 def _adopt_cold_start(run: RunDirectory, source: RunDirectory) -> None:
     """Copy S0 and S0+ (the phase folders, then their records) from ``source``; phases already copied stay."""
-    for name in ("S0", "S0+"):
+    for name in COLD_START_PHASES:
         record = source.finished(name)
         if record is None or run.finished(name) is not None:
             continue

@@ -14,6 +14,7 @@ import pytest
 from pb_pursuit.cli import main
 from pb_pursuit.eval import evaluate
 from pb_pursuit.policies import load
+from pb_pursuit.training import schedule
 from pb_pursuit.training.recipe import load_recipe
 from pb_pursuit.training.report import FIGURES, write_report
 from pb_pursuit.training.run_dir import RunDirectory, load_episodes
@@ -218,6 +219,19 @@ def test_a_run_adopts_another_run_s_cold_start(smoke_run, tmp_path):
     assert not (tmp_path / "refused").exists()  # refused before anything was written
     with pytest.raises(ValueError, match="goes with a new run"):
         train(resume=root, cold_start_from=smoke_run.root)
+
+
+def test_a_run_that_has_adopted_its_cold_start_resumes_without_the_run_it_came_from(smoke_run, tmp_path):
+    source, root = tmp_path / "source", tmp_path / "adopting"
+    shutil.copytree(smoke_run.root, source)
+    run = RunDirectory.create(root, load_recipe("smoke"), environment={})
+    run.manifest["cold_start_from"] = str(source)
+    run.save_manifest()
+    schedule._adopt_cold_start(run, RunDirectory.open(source))  # what the first train() call did before a stop
+    shutil.rmtree(source)  # moved away or never committed with the run
+    resumed = train(resume=root)
+    assert [p["phase"] for p in resumed.manifest["phases"]] == PHASES and resumed.manifest["finished"]
+    assert resumed.finished("S0")["copied_from"] == str(source)
 
 
 def test_a_phase_hands_on_its_best_validated_policy_not_its_last(tmp_path, monkeypatch):
