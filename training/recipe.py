@@ -194,7 +194,9 @@ class ScheduleSettings:
     # runner that cannot evade. The paper recipe sets 2 (after the runner has trained against trained chasers).
     min_phases: int = 1
     eval_episodes: int = 500
-    eval_scenario: str = "paper-test"
+    # where the eta test and the validations are scored: the spawns the teams train on, where an equilibrium of the
+    # game they play is measured; "paper-test" (the paper's fixed start, its Table's) is harder for the runner
+    eval_scenario: str = "random"
     checkpoint_steps: int = 50_000
     direct_steps: int = 0  # kind "direct": rollout-sized turns when 0
     imitate: tuple = ()  # ((team, scripted policy), ...): a team's first phase starts from a clone of it

@@ -32,6 +32,7 @@ from pb_pursuit.training.recipe import TEAM_PHASES, Recipe, from_dict
 MANIFEST = "manifest.json"
 FORMAT = 1
 AMENDABLE = ("phase",) + TEAM_PHASES  # when phases end and what they hand on; not what they learn
+AMENDABLE_KEYS = ("schedule.eval_scenario",)  # where phases are scored: what they hand on, when the run stops
 
 
 def commit() -> str:
@@ -90,19 +91,21 @@ class RunDirectory:
         return from_dict(self.manifest["recipe"], source=self.manifest.get("recipe_source", ""))
 
     def amend(self, settings: dict) -> None:
-        """Change ``settings`` ({"phase_runner.window": 3000, ...}, keys of the `AMENDABLE` sections) for the phases
-        not yet finished, the one in progress included; recorded in the manifest's ``amendments``. ValueError
-        naming the key, and nothing changed, for another section, an unknown key, a bad value or a finished run."""
+        """Change ``settings`` ({"phase_runner.window": 3000, ...}, keys of the `AMENDABLE` sections or in
+        `AMENDABLE_KEYS`) for the phases not yet finished, the one in progress included; recorded in the manifest's
+        ``amendments``. ValueError naming the key, and nothing changed, for another key, a bad value or a finished
+        run."""
         if self.manifest["finished"]:
             raise ValueError(f"the run in {self.root} has finished ({self.manifest['stop']}): nothing left to amend")
         data = json.loads(json.dumps(self.manifest["recipe"]))
         was = {}
         for key, value in settings.items():
             section, _, field = str(key).partition(".")
-            if section not in AMENDABLE or not field:
-                raise ValueError(f"cannot amend {key!r}: a run that has begun changes only when its phases end, "
-                                 f"SECTION.KEY with SECTION one of {', '.join(AMENDABLE)} (the other sections "
-                                 f"decide what its finished phases learnt)")
+            if not field or (section not in AMENDABLE and key not in AMENDABLE_KEYS):
+                raise ValueError(f"cannot amend {key!r}: a run that has begun changes only when its phases end and "
+                                 f"where they are scored, SECTION.KEY with SECTION one of {', '.join(AMENDABLE)}, "
+                                 f"or {', '.join(AMENDABLE_KEYS)} (the other settings decide what its finished "
+                                 f"phases learnt)")
             values = data.setdefault(section, {})
             was[key] = values.get(field)
             values[field] = value

@@ -1,6 +1,7 @@
 """The schedule end to end on the smoke recipe: the phases of Algorithm 1 in order, every file of the run
 directory, policies that fly in `eval`; a run killed with SIGKILL resumes to the same phases; SIGTERM and
 Ctrl-C stop a learning phase with a checkpoint."""
+import dataclasses
 import json
 import os
 import shutil
@@ -248,7 +249,7 @@ def test_a_phase_hands_on_its_best_validated_policy_not_its_last(tmp_path, monke
     monkeypatch.setattr(Validator, "score", score)
     run = train("smoke", out=tmp_path / "run")
     s1 = run.finished("S1")
-    assert s1["selected"] == {"steps": 0, "score": 1.0} and sorted(exported) == [0, 512, 1024]
+    assert s1["selected"] == {"steps": 0, "score": 1.0, "scenario": "random"} and sorted(exported) == [0, 512, 1024]
     handed_on = (run.root / "phases/S1/chaser.onnx").read_bytes()
     assert handed_on == exported[0] != exported[1024]  # the starting policy, though training went on
     assert (run.root / "chaser.onnx").read_bytes() == handed_on
@@ -263,17 +264,21 @@ def test_an_amended_run_ends_its_remaining_phases_by_the_new_rule(smoke_run, tmp
     for amend, named in (({"ppo.learning_rate": 1e-3}, "SECTION.KEY with SECTION one of phase"),
                          ({"phase_chaser.windw": 3}, "phase_chaser.windw"),
                          ({"phase_chaser.max_steps": 0}, "phase_chaser.max_steps"),
-                         ({"phase": 3}, "SECTION.KEY")):
+                         ({"phase": 3}, "SECTION.KEY"),
+                         ({"schedule.k_max": 3}, "or schedule.eval_scenario"),
+                         ({"schedule.eval_scenario": "moon"}, "schedule.eval_scenario")):
         with pytest.raises(ValueError, match=named):
             train(resume=root, amend=amend)
         assert (root / "manifest.json").read_bytes() == before  # nothing half-applied
-    amended = train(resume=root, amend={"phase_chaser.max_steps": 1536, "phase.validate_every": 1024})
+    amendment = {"phase_chaser.max_steps": 1536, "phase.validate_every": 1024, "schedule.eval_scenario": "paper-test"}
+    amended = train(resume=root, amend=amendment)
     s1 = amended.finished("S1")  # rollouts of 512 steps: 2 envs x 128 steps x 2 chasers
     assert s1["steps"] == 1536 and s1["stop"] == "budget"  # the smoke recipe's budget is 1024
     assert [steps for steps, _ in s1["validations"]] == [0, 1024, 1536]  # the smoke recipe's: every 512
+    assert s1["eval"]["scenario"] == s1["selected"]["scenario"] == "paper-test"  # the smoke recipe's: random
     assert amended.manifest["amendments"] == [
-        {"after_phase": None, "set": {"phase_chaser.max_steps": 1536, "phase.validate_every": 1024},
-         "was": {"phase_chaser.max_steps": None, "phase.validate_every": 512}, "commit": s1["commit"]}]
+        {"after_phase": None, "set": amendment, "commit": s1["commit"],
+         "was": {"phase_chaser.max_steps": None, "phase.validate_every": 512, "schedule.eval_scenario": "random"}}]
     assert amended.recipe.phase_for("chaser").max_steps == 1536 and amended.recipe.phase_for("runner").max_steps == 1024
     write_report(amended)
     assert "amended after the start: `phase_chaser.max_steps` None -> 1536" in (root / "report.md").read_text()
@@ -281,3 +286,26 @@ def test_an_amended_run_ends_its_remaining_phases_by_the_new_rule(smoke_run, tmp
         train(resume=root, amend={"phase.window": 3})
     with pytest.raises(ValueError, match="goes with a resumed run"):
         train("smoke", out=tmp_path / "new", amend={"phase.window": 3})
+
+
+def test_a_kept_policy_is_scored_again_when_the_validation_scenario_was_amended(smoke_run, tmp_path):
+    from pb_pursuit.training.phase import Phase
+    from pb_pursuit.training.validation import VALIDATION_SEED, Validator, evaluation_game
+
+    kept = tmp_path / "checkpoint/best"
+    kept.mkdir(parents=True)
+    shutil.copyfile(smoke_run.root / "phases/S1/chaser.onnx", kept / "chaser.onnx")
+    (kept / "score.json").write_text(json.dumps({"steps": 512, "score": 0.123}))  # scored before scenarios were kept
+    runner = str(smoke_run.root / "phases/S0+/runner.onnx")
+    phase = Phase("S1", "chaser", runner, 2, 1024, stop_rule=True, select_best=True)
+    for scenario in ("random", "paper-test"):
+        recipe = smoke_run.recipe
+        recipe = dataclasses.replace(recipe, schedule=dataclasses.replace(recipe.schedule, eval_scenario=scenario))
+        validator = Validator(recipe, phase, tmp_path / "checkpoint", contract={})
+        dynamics, game = evaluation_game(recipe)
+        measured = evaluate(runner, str(kept / "chaser.onnx"), validator.episodes, scenario=scenario, n_chasers=2,
+                            dynamics=dynamics, seed=VALIDATION_SEED, **game)
+        best = validator.rescore_kept()
+        assert best == {"steps": 512, "score": 1.0 - measured["success_rate"], "scenario": scenario}
+        assert json.loads((kept / "score.json").read_text()) == best  # a kept score now says where it was measured
+        assert validator.rescore_kept() == best

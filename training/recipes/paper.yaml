@@ -59,7 +59,9 @@ schedule:
   eta: 0.1
   min_phases: 2
   eval_episodes: 500
-  eval_scenario: paper-test
+  eval_scenario: random     # the game as trained: the paper's converged S5 pair reached 37.1% on its fixed test
+                            # (|sr_r - sr_c| = 0.26), so its eta test cannot have been on that test, whose start
+                            # the paper says "will decrease the navigation performance compared to the training"
   checkpoint_steps: 100000
   imitate: {chaser: lead}   # the first chaser phase starts from a clone of the lead-pursuit chaser; the paper's
   imitation_steps: 6000     # random network hovered (4 captures in 100 test episodes after 1.6M steps, with
