@@ -127,7 +127,7 @@ def _status(run: RunDirectory) -> str:
     evaluated = evaluated_phases(run)
     last = evaluated[-1] if evaluated else None
     gap = "" if last is None else (f" After {last['phase']}, sr_r {last['sr_runner']:.3f} and sr_c "
-                                   f"{last['sr_chaser']:.3f} (|sr_r - sr_c| = "
+                                   f"{last['sr_chaser']:.3f} on `{last['eval']['scenario']}` (|sr_r - sr_c| = "
                                    f"{abs(last['sr_runner'] - last['sr_chaser']):.3f}, eta {schedule.eta}).")
     if not manifest["finished"]:
         return (f"**Not converged: a snapshot of a schedule still in progress** (last finished phase "

@@ -175,6 +175,7 @@ def test_a_shipped_run_loads_by_name_with_its_card(smoke_run, tmp_path):
     card = (folder / "README.md").read_text()
     assert card.startswith("# `ams`: the runner and chaser policies\n")
     assert "The schedule ended: k_max." in card and f"`{smoke_run.manifest['commit']}`" in card
+    assert " on `random` (|sr_r - sr_c| = " in card  # where the eta test was scored: the smoke recipe's scenario
     for opponent in ("random", "pid", "pursuit", "straight", "apf"):
         assert f"| {opponent} | 3 |" in card  # each policy against each baseline of its role
     assert "`pb-pursuit eval --runner ams --chasers pid --episodes 3 --scenario paper-test" in card
