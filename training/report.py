@@ -106,7 +106,8 @@ def phase_rows(run: RunDirectory) -> list[dict]:
         rows.append({"phase": r["phase"], "team": r["team"], "steps": r["steps"], "episodes": r["episodes"],
                      "wall [s]": r["wall_s"], "steps/s": r["steps_per_s"] or "", "stop": r["stop"],
                      "sr_r": "" if r.get("sr_runner") is None else f"{r['sr_runner']:.3f}",
-                     "sr_c": "" if r.get("sr_chaser") is None else f"{r['sr_chaser']:.3f}"})
+                     "sr_c": "" if r.get("sr_chaser") is None else f"{r['sr_chaser']:.3f}",
+                     "scored on": r.get("eval", {}).get("scenario", "")})
     return rows
 
 
@@ -128,8 +129,8 @@ def _markdown(run: RunDirectory) -> str:
              f"- commit `{manifest['commit']}`, seed {recipe.seed}",
              f"- stop: {manifest['stop'] or 'still running'}"
              f" (eta {recipe.schedule.eta}, k_max {recipe.schedule.k_max})",
-             f"- success rates over {recipe.schedule.eval_episodes} deterministic episodes on "
-             f"`{recipe.schedule.eval_scenario}` (S0: the runner alone on `random`)"]
+             f"- success rates over {recipe.schedule.eval_episodes} deterministic episodes, on the scenario of "
+             f"each row (S0: the runner alone)"]
     for change in manifest.get("amendments", []):
         settings = ", ".join(f"`{key}` {change['was'].get(key)} -> {value}" for key, value in change["set"].items())
         lines.append(f"- amended after {change['after_phase'] or 'the start'}: {settings}")

@@ -282,7 +282,10 @@ def test_an_amended_run_ends_its_remaining_phases_by_the_new_rule(smoke_run, tmp
          "was": {"phase_chaser.max_steps": None, "phase.validate_every": 512, "schedule.eval_scenario": "random"}}]
     assert amended.recipe.phase_for("chaser").max_steps == 1536 and amended.recipe.phase_for("runner").max_steps == 1024
     write_report(amended)
-    assert "amended after the start: `phase_chaser.max_steps` None -> 1536" in (root / "report.md").read_text()
+    report = (root / "report.md").read_text()
+    assert "amended after the start: `phase_chaser.max_steps` None -> 1536" in report
+    s0_row, s1_row = (line for line in report.splitlines() if line.startswith(("| S0 |", "| S1 |")))
+    assert s0_row.endswith("| random |") and s1_row.endswith("| paper-test |")  # each phase where it was scored
     with pytest.raises(ValueError, match="has finished"):
         train(resume=root, amend={"phase.window": 3})
     with pytest.raises(ValueError, match="goes with a resumed run"):
