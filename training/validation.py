@@ -11,7 +11,7 @@ apart from the schedule's test episodes, so that choosing on them leaves the tes
 
 Scores on different episodes do not compare: score.json names the scenario its score was measured on, and a
 phase resumed after ``schedule.eval_scenario`` was amended scores the kept policy again on the new one
-(`Validator.rescore_kept`) before any learner is measured against it.
+(`Validator.rescore_kept`) before it compares a learner's score with it.
 """
 from __future__ import annotations
 
