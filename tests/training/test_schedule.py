@@ -312,4 +312,6 @@ def test_a_kept_policy_is_scored_again_when_the_validation_scenario_was_amended(
         best = validator.rescore_kept()
         assert best == {"steps": 512, "score": 1.0 - measured["success_rate"], "scenario": scenario}
         assert json.loads((kept / "score.json").read_text()) == best  # a kept score now says where it was measured
-        assert validator.rescore_kept() == best
+        marked = {**best, "score": -1.0}  # a score that no evaluation gives: it survives only if nothing re-scores
+        (kept / "score.json").write_text(json.dumps(marked))
+        assert validator.rescore_kept() == marked  # already scored on this scenario: kept as it is
