@@ -11,7 +11,8 @@
   drone answers to it. Replies from any other address are ignored: a link talks only to the drone it was given.
 - A reply is matched to its command: replies still queued (late or duplicated datagrams) are discarded before a
   command is sent; control commands wait for "ok" (takeoff and land for seconds) and raise `TelloError` on
-  "error" or silence; ``rc`` is never answered and is sent at most ``max_rc_hz`` times a second.
+  "error" or silence (a landing whose "ok" was lost counts as done once the drone's state says it is down);
+  ``rc`` is never answered and is sent at most ``max_rc_hz`` times a second.
 - The state port is shared by every drone (8890 on a real network): one `StateReceiver` per port and process
   demultiplexes the datagrams by source address, so each link reads its own drone's state.
 - Safety: a watchdog sends ``rc 0 0 0 0`` (hover) when no velocity has come for ``watchdog_s``; a keepalive
@@ -31,6 +32,7 @@ from pb_pursuit.sim2real import protocol
 
 log = logging.getLogger(__name__)
 CONTROL_TIMEOUTS = {"takeoff": 8.0, "land": 10.0}  # seconds per try (a Tello takes 3-6 s); others: ``timeout_s``
+FLOOR_HEIGHT_CM = 10  # the state's "h" (cm above the takeoff point) of a drone that has landed
 
 
 class TelloError(RuntimeError):
@@ -176,11 +178,13 @@ class TelloLink:
         self.flying = True
 
     def land(self, wait: bool = True) -> None:
-        """Land; with ``wait`` (the default) until the drone says "ok", else (a drone that no longer answers)
-        the command is sent three times and not waited for."""
+        """Land; with ``wait`` (the default) until the drone says "ok", or, where that answer was lost, until a
+        state it sent after the command says it is down ("h" at most ``FLOOR_HEIGHT_CM``): on a lossy radio the
+        "ok" of the landing may be the datagram that is lost, and the next try would wait for it again. Without
+        ``wait`` (a drone that no longer answers) the command is sent three times and not waited for."""
         self._send_rc((0, 0, 0, 0))
         if wait:
-            self._control("land")
+            self._control("land", settled=self._down_since)
         else:
             for _ in range(3):
                 self._send(b"land")
@@ -239,14 +243,22 @@ class TelloLink:
         self._send(protocol.rc_command(*values))
         self.sticks_sent, self._last_rc = tuple(values), now
 
-    def _control(self, command: str) -> None:
-        answer = self._exchange(command, CONTROL_TIMEOUTS.get(command, self.timeout_s))
+    def _control(self, command: str, settled=None) -> None:
+        answer = self._exchange(command, CONTROL_TIMEOUTS.get(command, self.timeout_s), settled)
         if answer.lower() != "ok":
             raise TelloError(f"Tello {self.ip} answered {answer!r} to {command!r}")
 
-    def _exchange(self, command: str, timeout: float) -> str:
-        """Send ``command`` and return the drone's answer, retrying on silence; stale replies are dropped."""
+    def _down_since(self, sent: float) -> bool:
+        """Whether a state received after time ``sent`` (time.monotonic) says the drone is on the floor."""
+        state = self.state
+        return state.get("received", -1.0) > sent and state.get("h", FLOOR_HEIGHT_CM + 1) <= FLOOR_HEIGHT_CM
+
+    def _exchange(self, command: str, timeout: float, settled=None) -> str:
+        """Send ``command`` and return the drone's answer, retrying on silence; stale replies are dropped. A try
+        that goes unanswered counts as "ok" when ``settled(time the command was first sent)`` says the command
+        has taken effect."""
         sock = self._require_socket()
+        first_sent = time.monotonic()
         with self._command_lock:
             for attempt in range(self.retries):
                 self._drain(sock)
@@ -261,6 +273,9 @@ class TelloLink:
                     if source != (self.ip, self.cmd_port):
                         continue  # not our drone
                     return data.decode("ascii", errors="replace").strip()
+                if settled is not None and settled(first_sent):
+                    log.warning("Tello %s: %r unanswered, but its state says it took effect", self.ip, command)
+                    return "ok"
                 log.warning("Tello %s: no answer to %r (try %d of %d)", self.ip, command, attempt + 1, self.retries)
         raise TelloError(f"Tello {self.ip} did not answer {command!r} ({self.retries} tries, {timeout} s each)")
 
