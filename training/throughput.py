@@ -1,7 +1,7 @@
 """How fast training runs, measured the way `pb-pursuit bench --training` reports it: the raw rate of a team's
-vectorised env (random actions, no learning) and the rate of PPO learning in the very same env, in one run, so
-that their ratio says what the learning loop (rollout inference, the update, the IPC) costs; and the latency of
-one ONNX policy call, the figure that matters on the flight laptop."""
+vectorised env (random actions, no learning) and the rate of PPO learning in an env of the same settings, in
+one run, so that their ratio says what the learning loop (rollout inference, the update, the IPC) costs; and
+the latency of one ONNX policy call, the figure that matters on the flight laptop."""
 from __future__ import annotations
 
 import dataclasses
@@ -20,50 +20,51 @@ def _venv(recipe: Recipe, team: str, seed: int):
     return team_envs.chaser_venv(recipe, "straight", n_chasers, seed)
 
 
-def raw_rate(recipe: Recipe, team: str, steps: int, seed: int = 0) -> float:
-    """Agent steps per second of the team's vectorised env under random actions."""
-    venv = team_envs.normalized(_venv(recipe, team, seed), recipe)
-    try:
-        venv.reset()
-        rng = np.random.default_rng(seed)
-        shape = (venv.num_envs,) + venv.action_space.shape
-        rounds = max(1, steps // venv.num_envs)
-        start = time.perf_counter()
-        for _ in range(rounds):
-            venv.step(rng.uniform(-1, 1, shape).astype(np.float32))
-        return rounds * venv.num_envs / (time.perf_counter() - start)
-    finally:
-        venv.close()
+def _random_steps(venv, rng: np.random.Generator, rounds: int) -> float:
+    """Seconds ``rounds`` steps of ``venv`` under uniformly random actions take."""
+    shape = (venv.num_envs,) + venv.action_space.shape
+    start = time.perf_counter()
+    for _ in range(rounds):
+        venv.step(rng.uniform(-1, 1, shape).astype(np.float32))
+    return time.perf_counter() - start
 
 
-def learning_rate_steps(recipe: Recipe, team: str, rollouts: int, seed: int = 0) -> float:
-    """Agent steps per second of PPO learning (rollouts and updates) in the same env, over ``rollouts``."""
+def training_throughput(recipe: Recipe, team: str = "runner", rollouts: int = 4, seed: int = 0) -> dict:
+    """Raw env and learning rates of ``team`` with ``recipe``'s envs and network, in alternation: each of
+    ``rollouts`` rounds steps one env through a rollout's worth of random actions, then lets PPO collect a
+    rollout in a second env of the same settings and update on it. A shared machine's speed drifts within
+    seconds, so each round's pair of rates is measured as close together as it can be; the ratio is the
+    median of the rounds' ratios, the rates are totals over all of them."""
+    raw_venv = team_envs.normalized(_venv(recipe, team, seed), recipe)
     venv = team_envs.normalized(_venv(recipe, team, seed), recipe)
     settings = recipe.ppo_for(team)
     try:
         model = ppo.build_model(settings, venv, seed, game=recipe.game_settings)
         threads = ppo.StageThreads(settings)  # as the phases train
-        model.learn(venv.num_envs * settings.n_steps, callback=threads)  # the first rollout also warms everything
-        steps = rollouts * venv.num_envs * settings.n_steps
-        start = time.perf_counter()
-        model.learn(steps, callback=threads, reset_num_timesteps=False)
-        return steps / (time.perf_counter() - start)
+        steps = venv.num_envs * settings.n_steps
+        model.learn(steps, callback=threads)  # the first rollout warms everything up
+        raw_venv.reset()
+        rng = np.random.default_rng(seed)
+        raw_s, learn_s = np.empty(rollouts), np.empty(rollouts)
+        for k in range(rollouts):
+            raw_s[k] = _random_steps(raw_venv, rng, settings.n_steps)
+            start = time.perf_counter()
+            model.learn(steps, callback=threads, reset_num_timesteps=False)
+            learn_s[k] = time.perf_counter() - start
     finally:
         venv.close()
+        raw_venv.close()
+    return {"team": team, "n_envs": recipe.ppo.n_envs, "net_arch": list(settings.net_arch), "rounds": rollouts,
+            "raw_env_steps_per_s": round(rollouts * steps / raw_s.sum()),
+            "training_steps_per_s": round(rollouts * steps / learn_s.sum()),
+            "training_vs_raw": round(float(np.median(raw_s / learn_s)), 3),
+            "round_ratios": [round(float(r), 3) for r in raw_s / learn_s]}
 
 
-def training_throughput(recipe: Recipe, team: str = "runner", rollouts: int = 2, seed: int = 0) -> dict:
-    """Raw env and learning rates of ``team`` with ``recipe``'s envs and network, measured one after the other."""
-    total = rollouts * recipe.ppo.rollout
-    raw = raw_rate(recipe, team, total, seed)
-    learning = learning_rate_steps(recipe, team, rollouts, seed)
-    return {"team": team, "n_envs": recipe.ppo.n_envs, "net_arch": list(recipe.ppo_for(team).net_arch),
-            "raw_env_steps_per_s": round(raw), "training_steps_per_s": round(learning),
-            "training_vs_raw": round(learning / raw, 3)}
-
-
-def smaller_rollouts(recipe: Recipe, n_steps: int) -> Recipe:
-    """``recipe`` with ``n_steps`` per env and rollout, for a quick measurement (the batch shrunk to fit)."""
+def smaller_rollouts(recipe: Recipe, rollout: int) -> Recipe:
+    """``recipe`` with rollouts of about ``rollout`` agent steps over all its envs, for a quick measurement (the
+    batch shrunk to fit); the update's cost per step stays that of the recipe (epochs x steps)."""
+    n_steps = max(1, rollout // recipe.ppo.n_envs)
     batch = min(recipe.ppo.batch_size, recipe.ppo.n_envs * n_steps)
     return dataclasses.replace(recipe, ppo=dataclasses.replace(recipe.ppo, n_steps=n_steps, batch_size=batch))
 

@@ -195,17 +195,19 @@ def register(sub) -> None:
     parser.add_argument("--floor", metavar="PATH", help="pybullet_floor.py (default: ../shared/bench/)")
     parser.add_argument("--training", action="store_true", help="instead: PPO learning vs the raw vectorised env "
                                                                 "with the paper recipe's network, and ONNX latency")
-    parser.add_argument("--rollouts", type=int, default=2, help="--training: rollouts measured per rate")
+    parser.add_argument("--rollouts", type=int, default=4, help="--training: rounds of a raw and a learning "
+                                                                "rollout, measured in alternation")
     parser.add_argument("--tags", action="store_true", help="instead: AprilTag detection time per 960 x 720 frame "
                                                             "of the Tello-like camera, at 1, 2 and 3 m")
     add_json_option(parser, "the figures")
     parser.set_defaults(func=run)
 
 
-def run_training_bench(rollouts: int = 2, n_steps: int = 512) -> dict:
-    """The paper recipe's runner training rate against its raw env rate (``n_steps`` per env and rollout, to
-    keep the measurement short), and the onnxruntime latency of one observation: a paper-network export and,
-    where shared/ has them, the authors' released runner."""
+def run_training_bench(rollouts: int = 4, rollout: int = 2048) -> dict:
+    """The paper recipe's runner training rate against its raw env rate, in ``rollouts`` alternating rounds of
+    ``rollout`` agent steps each (shorter than the recipe's, to keep the measurement short), and the
+    onnxruntime latency of one observation: a paper-network export and, where shared/ has them, the authors'
+    released runner."""
     import tempfile
 
     import gymnasium
@@ -218,7 +220,7 @@ def run_training_bench(rollouts: int = 2, n_steps: int = 512) -> dict:
     from pb_pursuit.training.recipe import load_recipe
 
     check_count("rollouts", rollouts, minimum=1, maximum=MAX_REPEATS)
-    recipe = throughput.smaller_rollouts(load_recipe("paper"), n_steps)
+    recipe = throughput.smaller_rollouts(load_recipe("paper"), rollout)
     result = throughput.training_throughput(recipe, "runner", rollouts)
     venv = DummyVecEnv([lambda: gymnasium.make("pb_pursuit/Runner-v0", velocities=True)])
     try:
@@ -239,7 +241,7 @@ def run_training_bench(rollouts: int = 2, n_steps: int = 512) -> dict:
 
 
 def _run_training(args) -> int:
-    with progress("raw env, then PPO learning, then ONNX latency", 1) as advance:
+    with progress("raw env and PPO learning in alternation, then ONNX latency", 1) as advance:
         try:
             check_outputs(args)
             result = run_training_bench(args.rollouts)
@@ -252,6 +254,8 @@ def _run_training(args) -> int:
          "ratio": 1.0, "target": ""},
         {"what": "PPO learning in the same env", "steps/s or ms": result["training_steps_per_s"],
          "ratio": result["training_vs_raw"], "target": ">= 0.6"},
+        {"what": "the rounds' ratios (the median above)", "steps/s or ms": "",
+         "ratio": " ".join(f"{r:.2f}" for r in result["round_ratios"]), "target": ""},
         {"what": "onnxruntime, one observation, paper network [ms]", "steps/s or ms": result["onnx_ms_paper_network"],
          "ratio": "", "target": "paper 0.085"},
         {"what": "onnxruntime, one observation, released runner [ms]",

@@ -28,8 +28,9 @@ shaping:
   chaser: 100.0
   terminal: keep
 ppo:
-  n_envs: 4
-  n_steps: 2560             # buffer 10240 = 4 envs x 2560
+  n_envs: 16                # buffer 10240 = 16 envs x 640 (the paper: 18 arenas). Each forward pass of the learner
+  n_steps: 640              # then serves 16 observations, not 4: 4 x 2560 trained at about half the raw env rate,
+                            # 16 x 640 at about 0.6 of it (docs/training.md, "Throughput")
   batch_size: 1024
   n_epochs: 10              # paper 3: with 3, S0 had reached in 13 of its last 200 training episodes at 512k steps
   learning_rate: 3.0e-4
@@ -64,9 +65,10 @@ schedule:
                             # the paper says "will decrease the navigation performance compared to the training"
   checkpoint_steps: 100000
   imitate: {chaser: lead}   # the first chaser phase starts from a clone of the lead-pursuit chaser; the paper's
-  imitation_steps: 6000     # random network hovered (4 captures in 100 test episodes after 1.6M steps, with
+  imitation_steps: 1500     # random network hovered (4 captures in 100 test episodes after 1.6M steps, with
   imitation_gradient_steps: 16000  # gSDE), and PPO lifted neither a clone of PID nor one of pursuit (kp 8),
-                            # which a runner learnt to evade (docs/training.md)
+                            # which a runner learnt to evade (docs/training.md). 1500 vector steps of 16 arenas:
+                            # the 48,000 chaser transitions that 6000 steps of 4 arenas gave
 phase:
   max_steps: 3000000
   min_episodes: 12000       # 2000 and 6000 ended chaser phases at 819k and 881k steps, the chasers still hovering
