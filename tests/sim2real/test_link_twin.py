@@ -107,32 +107,28 @@ def test_a_silent_drone_raises_after_its_retries(state_port):
             link.close()
 
 
-def test_a_landing_whose_ok_is_lost_is_confirmed_by_the_drones_state(state_port, monkeypatch):
-    monkeypatch.setitem(tello_link.CONTROL_TIMEOUTS, "land", 1.0)
+@pytest.mark.parametrize("lost, lands", [("answers", True), ("land commands", False)])
+def test_an_unanswered_landing_is_confirmed_only_by_a_state_that_says_the_drone_is_down(state_port, monkeypatch,
+                                                                                       lost, lands):
+    monkeypatch.setitem(tello_link.CONTROL_TIMEOUTS, "land", 1.0)  # tries of 1 s: the landing itself takes seconds
     with TelloTwin(n_drones=1, state_port=state_port) as twin:
-        link = link_to(twin, 0, retries=4)
+        link = link_to(twin, 0, retries=6)
         try:
             link.takeoff()
-            monkeypatch.setattr(twin, "_reply", lambda drone, address, text: None)  # every answer lost from now
-            link.land()  # no TelloError: the state stream says it is down
-            assert twin.modes() == ["landed"] and not link.flying and link.state["h"] <= tello_link.FLOOR_HEIGHT_CM
-            assert 1 <= twin.drones[0].commands["land"] < 4
-        finally:
-            link.close()
-
-
-def test_a_landing_neither_answered_nor_seen_raises(state_port, monkeypatch):
-    monkeypatch.setitem(tello_link.CONTROL_TIMEOUTS, "land", 0.3)
-    with TelloTwin(n_drones=1, state_port=state_port) as twin:
-        link = link_to(twin, 0, retries=2)
-        try:
-            link.takeoff()
-            handle = twin._handle
-            monkeypatch.setattr(twin, "_handle", lambda drone, command, address: None if command == "land"
-                                else handle(drone, command, address))  # the land commands lost on the way
-            with pytest.raises(TelloError, match="did not answer 'land'"):
-                link.land()
-            assert twin.modes() == ["flying"] and link.flying
+            if lost == "answers":  # every answer lost from now on: the drone lands, its "ok" never arrives
+                monkeypatch.setattr(twin, "_reply", lambda drone, address, text: None)
+            else:  # the land commands lost on the way: the drone flies on
+                handle = twin._handle
+                monkeypatch.setattr(twin, "_handle", lambda drone, command, address: None if command == "land"
+                                    else handle(drone, command, address))
+            if lands:
+                link.land()  # no TelloError: the state stream says it is down
+                assert twin.modes() == ["landed"] and not link.flying
+                assert link.state["h"] <= tello_link.FLOOR_HEIGHT_CM and 1 <= twin.drones[0].commands["land"] < 6
+            else:
+                with pytest.raises(TelloError, match="did not answer 'land'"):
+                    link.land()
+                assert twin.modes() == ["flying"] and link.flying
         finally:
             link.emergency()
             link.close()
