@@ -8,6 +8,7 @@ import dataclasses
 import time
 
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 
 from pb_pursuit.training import ppo, team_envs
 from pb_pursuit.training.recipe import Recipe
@@ -18,6 +19,24 @@ def _venv(recipe: Recipe, team: str, seed: int):
     if team == "runner":
         return team_envs.runner_venv(recipe, "pid", n_chasers, seed)
     return team_envs.chaser_venv(recipe, "straight", n_chasers, seed)
+
+
+class _RolloutClock(BaseCallback):
+    """Seconds PPO spends collecting rollouts (the env's steps and the learner's inference); the rest of
+    ``learn`` is the update."""
+
+    def __init__(self):
+        super().__init__()
+        self.seconds, self._start = 0.0, 0.0
+
+    def _on_rollout_start(self) -> None:
+        self._start = time.perf_counter()
+
+    def _on_rollout_end(self) -> None:
+        self.seconds += time.perf_counter() - self._start
+
+    def _on_step(self) -> bool:
+        return True
 
 
 def _random_steps(venv, rng: np.random.Generator, rounds: int) -> float:
@@ -34,7 +53,8 @@ def training_throughput(recipe: Recipe, team: str = "runner", rollouts: int = 4,
     ``rollouts`` rounds steps one env through a rollout's worth of random actions, then lets PPO collect a
     rollout in a second env of the same settings and update on it. A shared machine's speed drifts within
     seconds, so each round's pair of rates is measured as close together as it can be; the ratio is the
-    median of the rounds' ratios, the rates are totals over all of them."""
+    median of the rounds' ratios, the rates are totals over all of them. The learning rounds are split into
+    their rollouts (the env's steps and the learner's inference) and the update."""
     raw_venv = team_envs.normalized(_venv(recipe, team, seed), recipe)
     venv = team_envs.normalized(_venv(recipe, team, seed), recipe)
     settings = recipe.ppo_for(team)
@@ -42,15 +62,17 @@ def training_throughput(recipe: Recipe, team: str = "runner", rollouts: int = 4,
         model = ppo.build_model(settings, venv, seed, game=recipe.game_settings)
         threads = ppo.StageThreads(settings)  # as the phases train
         steps = venv.num_envs * settings.n_steps
-        model.learn(steps, callback=threads)  # the first rollout warms everything up
+        model.learn(steps, callback=threads)  # the first rollout of each env warms it up
         raw_venv.reset()
         rng = np.random.default_rng(seed)
-        raw_s, learn_s = np.empty(rollouts), np.empty(rollouts)
+        _random_steps(raw_venv, rng, settings.n_steps)
+        raw_s, learn_s, rollout_s = np.empty(rollouts), np.empty(rollouts), np.empty(rollouts)
         for k in range(rollouts):
             raw_s[k] = _random_steps(raw_venv, rng, settings.n_steps)
+            clock = _RolloutClock()
             start = time.perf_counter()
-            model.learn(steps, callback=threads, reset_num_timesteps=False)
-            learn_s[k] = time.perf_counter() - start
+            model.learn(steps, callback=[threads, clock], reset_num_timesteps=False)
+            learn_s[k], rollout_s[k] = time.perf_counter() - start, clock.seconds
     finally:
         venv.close()
         raw_venv.close()
@@ -58,6 +80,8 @@ def training_throughput(recipe: Recipe, team: str = "runner", rollouts: int = 4,
             "raw_env_steps_per_s": round(rollouts * steps / raw_s.sum()),
             "training_steps_per_s": round(rollouts * steps / learn_s.sum()),
             "training_vs_raw": round(float(np.median(raw_s / learn_s)), 3),
+            "rollouts_vs_raw": round(float(np.median(raw_s / rollout_s)), 3),
+            "update_share": round(float(np.median(1.0 - rollout_s / learn_s)), 3),
             "round_ratios": [round(float(r), 3) for r in raw_s / learn_s]}
 
 

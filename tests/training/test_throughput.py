@@ -24,4 +24,6 @@ def test_each_round_pairs_a_raw_rollout_with_a_learning_one():
     assert result["rounds"] == 3 and len(result["round_ratios"]) == 3
     assert result["training_vs_raw"] == float(np.median(result["round_ratios"]))
     assert result["raw_env_steps_per_s"] > 0 and result["training_steps_per_s"] > 0
+    assert 0.0 < result["update_share"] < 1.0  # the learning time split into rollouts and the update
+    assert result["rollouts_vs_raw"] > result["training_vs_raw"]
     assert (result["n_envs"], result["net_arch"]) == (recipe.ppo.n_envs, list(recipe.ppo.net_arch))

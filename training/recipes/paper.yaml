@@ -29,8 +29,8 @@ shaping:
   terminal: keep
 ppo:
   n_envs: 16                # buffer 10240 = 16 envs x 640 (the paper: 18 arenas). Each forward pass of the learner
-  n_steps: 640              # then serves 16 observations, not 4: 4 x 2560 trained at about half the raw env rate,
-                            # 16 x 640 at about 0.6 of it (docs/training.md, "Throughput")
+  n_steps: 640              # then serves 16 observations, not 4: 4 x 2560 trained at 0.38-0.51 of the raw env
+                            # rate, 16 x 640 at 0.51-0.71 (docs/training.md, "Throughput")
   batch_size: 1024
   n_epochs: 10              # paper 3: with 3, S0 had reached in 13 of its last 200 training episodes at 512k steps
   learning_rate: 3.0e-4
