@@ -4,6 +4,7 @@ one run, so that their ratio says what the learning loop (rollout inference, the
 the latency of one ONNX policy call, the figure that matters on the flight laptop."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 
@@ -55,10 +56,12 @@ def training_throughput(recipe: Recipe, team: str = "runner", rollouts: int = 4,
     seconds, so each round's pair of rates is measured as close together as it can be; the ratio is the
     median of the rounds' ratios, the rates are totals over all of them. The learning rounds are split into
     their rollouts (the env's steps and the learner's inference) and the update."""
-    raw_venv = team_envs.normalized(_venv(recipe, team, seed), recipe)
-    venv = team_envs.normalized(_venv(recipe, team, seed), recipe)
     settings = recipe.ppo_for(team)
-    try:
+    with contextlib.ExitStack() as envs:
+        raw_venv = team_envs.normalized(_venv(recipe, team, seed), recipe)
+        envs.callback(raw_venv.close)
+        venv = team_envs.normalized(_venv(recipe, team, seed), recipe)
+        envs.callback(venv.close)
         model = ppo.build_model(settings, venv, seed, game=recipe.game_settings)
         threads = ppo.StageThreads(settings)  # as the phases train
         steps = venv.num_envs * settings.n_steps
@@ -73,9 +76,6 @@ def training_throughput(recipe: Recipe, team: str = "runner", rollouts: int = 4,
             start = time.perf_counter()
             model.learn(steps, callback=[threads, clock], reset_num_timesteps=False)
             learn_s[k], rollout_s[k] = time.perf_counter() - start, clock.seconds
-    finally:
-        venv.close()
-        raw_venv.close()
     return {"team": team, "n_envs": recipe.ppo.n_envs, "net_arch": list(settings.net_arch), "rounds": rollouts,
             "raw_env_steps_per_s": round(rollouts * steps / raw_s.sum()),
             "training_steps_per_s": round(rollouts * steps / learn_s.sum()),
