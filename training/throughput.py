@@ -49,9 +49,9 @@ def _random_steps(venv, rng: np.random.Generator, rounds: int) -> float:
     return time.perf_counter() - start
 
 
-def training_throughput(recipe: Recipe, team: str = "runner", rollouts: int = 4, seed: int = 0) -> dict:
+def training_throughput(recipe: Recipe, team: str = "runner", rounds: int = 4, seed: int = 0) -> dict:
     """Raw env and learning rates of ``team`` with ``recipe``'s envs and network, in alternation: each of
-    ``rollouts`` rounds steps one env through a rollout's worth of random actions, then lets PPO collect a
+    ``rounds`` rounds steps one env through a rollout's worth of random actions, then lets PPO collect a
     rollout in a second env of the same settings and update on it. A shared machine's speed drifts within
     seconds, so each round's pair of rates is measured as close together as it can be; the ratio is the
     median of the rounds' ratios, the rates are totals over all of them. The learning rounds are split into
@@ -69,16 +69,16 @@ def training_throughput(recipe: Recipe, team: str = "runner", rollouts: int = 4,
         raw_venv.reset()
         rng = np.random.default_rng(seed)
         _random_steps(raw_venv, rng, settings.n_steps)
-        raw_s, learn_s, rollout_s = np.empty(rollouts), np.empty(rollouts), np.empty(rollouts)
-        for k in range(rollouts):
+        raw_s, learn_s, rollout_s = np.empty(rounds), np.empty(rounds), np.empty(rounds)
+        for k in range(rounds):
             raw_s[k] = _random_steps(raw_venv, rng, settings.n_steps)
             clock = _RolloutClock()
             start = time.perf_counter()
             model.learn(steps, callback=[threads, clock], reset_num_timesteps=False)
             learn_s[k], rollout_s[k] = time.perf_counter() - start, clock.seconds
-    return {"team": team, "n_envs": recipe.ppo.n_envs, "net_arch": list(settings.net_arch), "rounds": rollouts,
-            "raw_env_steps_per_s": round(rollouts * steps / raw_s.sum()),
-            "training_steps_per_s": round(rollouts * steps / learn_s.sum()),
+    return {"team": team, "n_envs": recipe.ppo.n_envs, "net_arch": list(settings.net_arch), "rounds": rounds,
+            "raw_env_steps_per_s": round(rounds * steps / raw_s.sum()),
+            "training_steps_per_s": round(rounds * steps / learn_s.sum()),
             "training_vs_raw": round(float(np.median(raw_s / learn_s)), 3),
             "rollouts_vs_raw": round(float(np.median(raw_s / rollout_s)), 3),
             "update_share": round(float(np.median(1.0 - rollout_s / learn_s)), 3),

@@ -195,16 +195,16 @@ def register(sub) -> None:
     parser.add_argument("--floor", metavar="PATH", help="pybullet_floor.py (default: ../shared/bench/)")
     parser.add_argument("--training", action="store_true", help="instead: PPO learning vs the raw vectorised env "
                                                                 "with the paper recipe's network, and ONNX latency")
-    parser.add_argument("--rollouts", type=int, default=4, help="--training: rounds of a raw and a learning "
-                                                                "rollout, measured in alternation")
+    parser.add_argument("--rounds", type=int, default=4, help="--training: rounds of a raw and a learning "
+                                                             "rollout, measured in alternation")
     parser.add_argument("--tags", action="store_true", help="instead: AprilTag detection time per 960 x 720 frame "
                                                             "of the Tello-like camera, at 1, 2 and 3 m")
     add_json_option(parser, "the figures")
     parser.set_defaults(func=run)
 
 
-def run_training_bench(rollouts: int = 4, rollout: int = 2048) -> dict:
-    """The paper recipe's runner training rate against its raw env rate, in ``rollouts`` alternating rounds of
+def run_training_bench(rounds: int = 4, rollout: int = 2048) -> dict:
+    """The paper recipe's runner training rate against its raw env rate, in ``rounds`` alternating rounds of
     ``rollout`` agent steps each (shorter than the recipe's, to keep the measurement short), and the
     onnxruntime latency of one observation: a paper-network export and, where shared/ has them, the authors'
     released runner."""
@@ -219,9 +219,9 @@ def run_training_bench(rollouts: int = 4, rollout: int = 2048) -> dict:
     from pb_pursuit.training import ppo, throughput
     from pb_pursuit.training.recipe import load_recipe
 
-    check_count("rollouts", rollouts, minimum=1, maximum=MAX_REPEATS)
+    check_count("rounds", rounds, minimum=1, maximum=MAX_REPEATS)
     recipe = throughput.smaller_rollouts(load_recipe("paper"), rollout)
-    result = throughput.training_throughput(recipe, "runner", rollouts)
+    result = throughput.training_throughput(recipe, "runner", rounds)
     venv = DummyVecEnv([lambda: gymnasium.make("pb_pursuit/Runner-v0", velocities=True)])
     try:
         one_env = dataclasses.replace(recipe.ppo, batch_size=recipe.ppo.n_steps)  # the network only, to export
@@ -244,7 +244,7 @@ def _run_training(args) -> int:
     with progress("raw env and PPO learning in alternation, then ONNX latency", 1) as advance:
         try:
             check_outputs(args)
-            result = run_training_bench(args.rollouts)
+            result = run_training_bench(args.rounds)
             advance()
         except (FileNotFoundError, ValueError) as exc:
             return fail(exc)

@@ -20,7 +20,7 @@ def test_shorter_rollouts_keep_the_envs_the_epochs_and_the_updates_per_step():
 
 def test_each_round_pairs_a_raw_rollout_with_a_learning_one():
     recipe = smaller_rollouts(load_recipe("smoke"), 128)
-    result = training_throughput(recipe, "runner", rollouts=3)
+    result = training_throughput(recipe, "runner", rounds=3)
     assert result["rounds"] == 3 and len(result["round_ratios"]) == 3
     assert result["training_vs_raw"] == float(np.median(result["round_ratios"]))
     assert result["raw_env_steps_per_s"] > 0 and result["training_steps_per_s"] > 0
