@@ -167,7 +167,8 @@ class PursuitEvasionEnv(ParallelEnv):
         params = [base.replace(vmax=float(v), yaw_rate_max=cfg.omega_max) for v in cfg.speed_limits]
         self.perturbations = Perturbations(randomization, latency, params, cfg.pyb_hz, cfg.ctrl_hz)
         self._next_perturbations = None  # set_perturbations' settings, taken up at the next reset
-        self.metadata = dict(type(self).metadata, render_fps=cfg.ctrl_hz / self.perturbations.action_repeat)
+        self._action_repeat = self.perturbations.action_repeat  # control steps per env step
+        self.metadata = dict(type(self).metadata, render_fps=cfg.ctrl_hz / self._action_repeat)
         self.sim = Simulator(cfg.n_drones, physics=cfg.physics, pyb_hz=cfg.pyb_hz, ctrl_hz=cfg.ctrl_hz,
                              params=params, arena=cfg.arena, gui=render_mode == "human")
         try:
@@ -239,7 +240,8 @@ class PursuitEvasionEnv(ParallelEnv):
             check_count("seed", seed)
         if self._next_perturbations is not None:
             self.perturbations, self._next_perturbations = self._next_perturbations, None
-            self.metadata["render_fps"] = self.config.ctrl_hz / self.perturbations.action_repeat
+            self._action_repeat = self.perturbations.action_repeat
+            self.metadata["render_fps"] = self.config.ctrl_hz / self._action_repeat
         if seed is not None:
             self._np_random = np.random.default_rng(seed)
             self.perturbations.seed(seed)
@@ -258,7 +260,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self.perturbations.started(self.sim)
         pos = self.sim.positions
         self._history.start(self._frames())
-        return self._observations(self.agents, self._gathered()), self._infos(pos, self.agents)
+        return self._observations(self.agents, self._gathered()), self._infos(pos, self.agents, everyone=True)
 
     def step(self, actions):
         live = self.agents
@@ -267,52 +269,51 @@ class PursuitEvasionEnv(ParallelEnv):
             raise RuntimeError("step() needs a running episode: call reset() first" if self._steps is None else
                                "the episode has ended (every agent is done): call reset() before stepping again")
         self._command(actions, live)
-        total, result, crashed, pos = self._fly(live)
+        total, result, crashed, pos = self._fly()
         all_rewards = total.tolist()
-        rewards = (dict(zip(live, all_rewards)) if len(live) == self.config.n_drones
-                   else {a: all_rewards[self._row[a]] for a in live})
-        ended = result.outcome is not None
-        terminations = dict.fromkeys(live, ended and result.outcome != "timeout")
-        truncations = dict.fromkeys(live, result.outcome == "timeout")
-        for k in crashed:
-            terminations[self.possible_agents[k]] = True
+        everyone = len(live) == self.config.n_drones
+        rewards = dict(zip(live, all_rewards)) if everyone else {a: all_rewards[self._row[a]] for a in live}
+        outcome = result.outcome
         observations = self._observations(live, self._advance_history())
-        infos = self._infos(pos, live)
-        if ended:
-            for a in live:
-                infos[a]["outcome"] = result.outcome
-            self.agents = []
-        elif crashed:
-            self.agents = [a for a in live if not terminations[a]]
-            self._live_rows = np.array([self._row[a] for a in self.agents])
+        infos = self._infos(pos, live, everyone)
+        if outcome is None and not crashed:  # the common step: everyone flies on
+            terminations = dict.fromkeys(live, False)
+            truncations = terminations.copy()
+        else:
+            terminations = dict.fromkeys(live, outcome is not None and outcome != "timeout")
+            truncations = dict.fromkeys(live, outcome == "timeout")
+            for k in crashed:
+                terminations[self.possible_agents[k]] = True
+            if outcome is not None:
+                for a in live:
+                    infos[a]["outcome"] = outcome
+                self.agents = []
+            else:
+                self.agents = [a for a in live if not terminations[a]]
+                self._live_rows = np.array([self._row[a] for a in self.agents])
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
 
-    def _fly(self, live):
+    def _fly(self):
         """Fly the commands for ``action_repeat`` control steps, or until the episode ends; the summed rewards
         (n,), the last step's `game.StepResult`, the chasers that crashed and the new positions."""
-        perturbations, total, crashed = self.perturbations, None, []
-        for _ in range(perturbations.action_repeat):
-            try:
-                self.sim.step(self._cmd)
-            except ValueError:
-                if np.isnan(self._cmd).any():  # the simulator refuses it before anything moves
-                    bad = [a for a in live if np.isnan(self._cmd[self._row[a]]).any()]
-                    raise ValueError(f"actions must be numbers in [-1, 1]; NaN in the action of {bad}") from None
-                raise
+        sim, referee, perturbations = self.sim, self._referee, self.perturbations
+        total, crashed = None, []
+        for _ in range(self._action_repeat):
+            sim.step(self._cmd)  # finite and in range: `_command` checked the actions
             self._steps += 1
             self._state = None
             if perturbations.gusty:
-                perturbations.advance_gusts(self.sim)
+                perturbations.advance_gusts(sim)
             if perturbations.keeps_history:
                 perturbations.after_step(self.state)
-            pos = self.sim.positions
-            result = self._referee.judge(self.sim.contacts, pos, self._steps)
+            pos = sim.positions
+            result = referee.judge(sim.contacts, pos, self._steps)
             total = result.rewards if total is None else total + result.rewards
             if result.crashed:
                 crashed.extend(result.crashed)
-                self.sim.cut_motors(~self._referee.active)
+                sim.cut_motors(~referee.active)
             if result.outcome is not None:
                 break
         return total, result, crashed, pos
@@ -410,9 +411,11 @@ class PursuitEvasionEnv(ParallelEnv):
     def _observations(self, agents, flat):
         return {agent: flat[self._obs_slice[agent]] for agent in agents}
 
-    def _infos(self, pos, agents):
-        """The infos, holding views of ``pos``, a copy of the simulator's positions made for this step."""
-        infos = {agent: {"pos": pos[self._row[agent]]} for agent in agents}
+    def _infos(self, pos, agents, everyone=False):
+        """The infos, holding views of ``pos``, a copy of the simulator's positions made for this step (rows in
+        the agents' order when ``everyone`` is in the game)."""
+        rows = pos if everyone else (pos[self._row[agent]] for agent in agents)
+        infos = {agent: {"pos": row} for agent, row in zip(agents, rows)}
         if self.perturbations.randomization.laws:
             for agent, info in infos.items():
                 info["params"] = dict(self.perturbations.reported[self._row[agent]])

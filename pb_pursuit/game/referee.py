@@ -51,7 +51,7 @@ from pb_pursuit.common.vocabulary import OBSTACLES
 from pb_pursuit.game.config import GameConfig
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(slots=True)
 class StepResult:
     rewards: np.ndarray  # (n,) runner first
     outcome: str | None  # one of OUTCOMES when the episode ends
@@ -93,6 +93,8 @@ class Referee:
         `Simulator.contacts`) and the new positions (n, 3); chasers that crashed leave the game."""
         cfg, active = self.config, self.active
         rewards = self._rewards.copy()
+        if not contacts and not self._by_distance and step < cfg.max_steps:  # nothing touched: the common step
+            return self._quiet(pos, rewards)
         runner_hits, hit = set(), set()
         for a, b in contacts:
             if a == 0:
@@ -105,9 +107,7 @@ class Referee:
                 if isinstance(b, int) and active[b]:
                     hit.add(b)
         if not runner_hits and not hit and not self._by_distance and step < cfg.max_steps:  # nothing happened
-            if self._too_close:
-                _charge_too_close(pos, active, self._apart, cfg.d_eps, cfg.c2, self._per_step, rewards)
-            return StepResult(rewards, None, ())
+            return self._quiet(pos, rewards)
         crashed = tuple(sorted(hit))
         # the chasers in the game when the step began: a capture is theirs, even by one that crashed doing it
         in_game = active.copy()
@@ -147,6 +147,13 @@ class Referee:
             progress = cfg.c1 * (1.0 - np.linalg.norm(self.target - pos[0]) / self.start_distance)
             rewards[0] += max(progress, -cfg.c2) if charges_remaining else progress
         return StepResult(rewards, outcome, crashed)
+
+    def _quiet(self, pos, rewards) -> StepResult:
+        """A step in which nothing happened: the step penalties ``rewards`` and the too-close charges."""
+        if self._too_close:
+            _charge_too_close(pos, self.active, self._apart, self.config.d_eps, self.config.c2, self._per_step,
+                              rewards)
+        return StepResult(rewards, None, ())
 
     def _chaser_crash_cost(self, remaining: int, teammates_left: int) -> float:
         """What a chaser that crashes with ``remaining`` steps to go pays beyond C2 (``crash_cost="remaining"``):
