@@ -4,8 +4,8 @@ The Simulator against the floor: ../shared/bench/pybullet_floor.py (what any per
 through PyBullet's Python API, and nothing else), run as a subprocess with the same drone count and rates,
 alternating with the Simulator flying the same placement and manoeuvre. The game env against the Simulator:
 whole episodes (APF against PID on seeded random spawns), recorded once, then replayed from the same starts
-with the same commands through the env and through the bare Simulator, resets included, interleaved episode by
-episode. The best of the repeats is kept, so a burst of load on a shared machine does not decide the ratios.
+with the same commands through the env and through its own Simulator bare, resets included, interleaved episode
+by episode. The best of the repeats is kept, so a burst of load on a shared machine does not decide the ratios.
 """
 from __future__ import annotations
 
@@ -122,9 +122,10 @@ def record_episodes(drones: int, physics: str, pyb_hz: int, ctrl_hz: int, episod
 
 def episode_replay_rates(recorded: list, physics: str, pyb_hz: int, ctrl_hz: int, repeats: int) -> dict:
     """The recorded episodes replayed, resets included, through the PettingZoo game and through the bare
-    Simulator, interleaved episode by episode so both see the same load; the best of ``repeats`` passes.
-    Control steps per second of each, their ratio and the game's mean reset time [ms]."""
-    from pb_pursuit.core.simulator import Simulator
+    Simulator, interleaved episode by episode (which goes first alternating) so both see the same load; the best
+    of ``repeats`` passes. The bare replays fly the env's own Simulator, so that the ratio is the env's own work
+    and not where two PyBullet worlds happen to lie in memory. Control steps per second of each, their ratio
+    and the game's mean reset time [ms]."""
     from pb_pursuit.envs.pursuit_evasion import parallel_env
     from pb_pursuit.game import Spawn
 
@@ -132,27 +133,34 @@ def episode_replay_rates(recorded: list, physics: str, pyb_hz: int, ctrl_hz: int
     starts = {}
     env = parallel_env(n_chasers=drones - 1, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz,
                        scenario=lambda rng, config: starts["next"])
+    sim = env.sim
+
+    def through_env(episode, spent):
+        starts["next"] = Spawn(episode.target, episode.positions[0], episode.positions[1:], episode.yaws)
+        start = time.perf_counter()
+        env.reset(seed=0)
+        spent["reset"] += time.perf_counter() - start
+        for actions in episode.actions:
+            env.step(actions)
+        spent["env"] += time.perf_counter() - start
+
+    def through_simulator(episode, spent):
+        start = time.perf_counter()
+        sim.reset(episode.positions, yaws=episode.yaws, target=episode.target)
+        for command, cut in zip(episode.commands, episode.cut):
+            sim.step(command)
+            if cut.any():
+                sim.cut_motors(cut)
+        spent["simulator"] += time.perf_counter() - start
+
     steps = sum(len(episode.actions) for episode in recorded)
     best = {"env": np.inf, "simulator": np.inf, "reset": np.inf}
-    with contextlib.closing(env), Simulator(drones, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz,
-                                            params=list(env.sim.params)) as sim:
+    with contextlib.closing(env):
         for repeat in range(repeats + 1):  # the first pass warms up, the others count
             spent = {"env": 0.0, "simulator": 0.0, "reset": 0.0}
-            for episode in recorded:
-                starts["next"] = Spawn(episode.target, episode.positions[0], episode.positions[1:], episode.yaws)
-                start = time.perf_counter()
-                env.reset(seed=0)
-                spent["reset"] += time.perf_counter() - start
-                for actions in episode.actions:
-                    env.step(actions)
-                spent["env"] += time.perf_counter() - start
-                start = time.perf_counter()
-                sim.reset(episode.positions, yaws=episode.yaws, target=episode.target)
-                for command, cut in zip(episode.commands, episode.cut):
-                    sim.step(command)
-                    if cut.any():
-                        sim.cut_motors(cut)
-                spent["simulator"] += time.perf_counter() - start
+            for k, episode in enumerate(recorded):
+                for fly in (through_env, through_simulator)[::1 if k % 2 == 0 else -1]:
+                    fly(episode, spent)
             if repeat > 0:
                 best = {key: min(best[key], spent[key]) for key in best}
     return {"episodes": len(recorded), "episode_steps": steps, "env_episode_steps_per_s": round(steps / best["env"]),
