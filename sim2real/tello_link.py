@@ -11,7 +11,8 @@
   drone answers to it. Replies from any other address are ignored: a link talks only to the drone it was given.
 - A reply is matched to its command: replies still queued (late or duplicated datagrams) are discarded before a
   command is sent; control commands wait for "ok" (takeoff and land for seconds) and raise `TelloError` on
-  "error" or silence (a landing whose "ok" was lost counts as done once the drone's state says it is down);
+  "error" or silence (a landing whose "ok" was lost counts as done once the drone's state says it is down and
+  its motors are off);
   ``rc`` is never answered and is sent at most ``max_rc_hz`` times a second.
 - The state port is shared by every drone (8890 on a real network): one `StateReceiver` per port and process
   demultiplexes the datagrams by source address, so each link reads its own drone's state.
@@ -33,6 +34,7 @@ from pb_pursuit.sim2real import protocol
 log = logging.getLogger(__name__)
 CONTROL_TIMEOUTS = {"takeoff": 8.0, "land": 10.0}  # seconds per try (a Tello takes 3-6 s); others: ``timeout_s``
 FLOOR_HEIGHT_CM = 10  # the state's "h" (cm above the takeoff point) of a drone that has landed
+MOTORS_STILL_S = 1.5  # the state's "time" (motor seconds, whole) unchanged this long: the motors are off
 
 
 class TelloError(RuntimeError):
@@ -90,7 +92,10 @@ class StateReceiver:
             if errors:
                 self.parse_errors[source] = self.parse_errors.get(source, 0) + errors
             if fields:
-                fields["received"] = time.monotonic()
+                now = fields["received"] = time.monotonic()
+                previous = self.states.get(source, {})
+                same = "time" in fields and previous.get("time") == fields["time"]
+                fields["time_since"] = previous["time_since"] if same else now
                 self.states[source] = fields
 
     def state_of(self, ip: str) -> dict:
@@ -179,7 +184,7 @@ class TelloLink:
 
     def land(self, wait: bool = True) -> None:
         """Land; with ``wait`` (the default) until the drone says "ok", or, where that answer was lost, until a
-        state it sent after the command says it is down ("h" at most ``FLOOR_HEIGHT_CM``): on a lossy radio the
+        state it sent after the command says it is down with its motors off (`_down_since`): on a lossy radio the
         "ok" of the landing may be the datagram that is lost, and the next try would wait for it again. Without
         ``wait`` (a drone that no longer answers) the command is sent three times and not waited for."""
         self._send_rc((0, 0, 0, 0))
@@ -217,7 +222,8 @@ class TelloLink:
 
     @property
     def state(self) -> dict:
-        """The drone's latest state (protocol field names and units) with ``received`` (time.monotonic), or {}."""
+        """The drone's latest state (protocol field names and units) with ``received`` (time.monotonic) and
+        ``time_since`` (when its motor time "time" last changed: while the motors run, once a second), or {}."""
         return {} if self._receiver is None else self._receiver.state_of(self.ip)
 
     @property
@@ -249,9 +255,14 @@ class TelloLink:
             raise TelloError(f"Tello {self.ip} answered {answer!r} to {command!r}")
 
     def _down_since(self, sent: float) -> bool:
-        """Whether a state received after time ``sent`` (time.monotonic) says the drone is on the floor."""
+        """Whether a state received after time ``sent`` (time.monotonic) says the drone is on the floor with its
+        motors off: "h" at most ``FLOOR_HEIGHT_CM`` and its motor time unchanged for ``MOTORS_STILL_S``. The
+        height alone is not enough: a drone that fell (a capture is a collision) lies on the floor with its
+        motors running until a landing or an emergency stops them."""
         state = self.state
-        return state.get("received", -1.0) > sent and state.get("h", FLOOR_HEIGHT_CM + 1) <= FLOOR_HEIGHT_CM
+        received = state.get("received", -1.0)
+        return (received > sent and state.get("h", FLOOR_HEIGHT_CM + 1) <= FLOOR_HEIGHT_CM
+                and received - state.get("time_since", received) >= MOTORS_STILL_S)
 
     def _exchange(self, command: str, timeout: float, settled=None) -> str:
         """Send ``command`` and return the drone's answer, retrying on silence; stale replies are dropped. A try

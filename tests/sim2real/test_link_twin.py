@@ -107,14 +107,18 @@ def test_a_silent_drone_raises_after_its_retries(state_port):
             link.close()
 
 
-@pytest.mark.parametrize("lost, lands", [("answers", True), ("land commands", False)])
+@pytest.mark.parametrize("lost, lands, on_the_floor", [("answers", True, False), ("land commands", False, False),
+                                                        ("land commands", False, True)])
 def test_an_unanswered_landing_is_confirmed_only_by_a_state_that_says_the_drone_is_down(state_port, monkeypatch,
-                                                                                       lost, lands):
+                                                                                       lost, lands, on_the_floor):
     monkeypatch.setitem(tello_link.CONTROL_TIMEOUTS, "land", 1.0)  # tries of 1 s: the landing itself takes seconds
     with TelloTwin(n_drones=1, state_port=state_port) as twin:
         link = link_to(twin, 0, retries=6)
         try:
             link.takeoff()
+            while on_the_floor and link.state.get("h", 100) > 5:  # flown down onto the floor, motors running, as
+                link.send_velocity(0.0, 0.0, -1.0, 0.0)            # a chaser that fell after a capture lies there
+                time.sleep(0.05)
             if lost == "answers":  # every answer lost from now on: the drone lands, its "ok" never arrives
                 monkeypatch.setattr(twin, "_reply", lambda drone, address, text: None)
             else:  # the land commands lost on the way: the drone flies on
