@@ -17,8 +17,9 @@
 - The state port is shared by every drone (8890 on a real network): one `StateReceiver` per port and process
   demultiplexes the datagrams by source address, so each link reads its own drone's state.
 - Safety: a watchdog sends ``rc 0 0 0 0`` (hover) when no velocity has come for ``watchdog_s``; a keepalive
-  sends ``command`` when the link has been quiet for ``keepalive_s`` (a Tello lands itself after 15 s without
-  a command); `emergency` stops the motors; leaving a ``with TelloLink(...)`` block lands a flying drone.
+  sends ``command`` from a socket of its own when the link has been quiet for ``keepalive_s`` (a Tello lands
+  itself after 15 s without a command); `emergency` stops the motors; leaving a ``with TelloLink(...)`` block
+  lands a flying drone.
 """
 from __future__ import annotations
 
@@ -106,10 +107,14 @@ class TelloLink:
     """One drone (module docstring). Arguments: the drone's ``ip``, its ``cmd_port`` and the ``state_port`` its
     state arrives on; ``rc_full_scale`` [m/s] and ``yaw_full_scale`` [rad/s], the speeds of a full stick;
     ``watchdog_s``, ``keepalive_s``; ``timeout_s`` and ``retries`` for commands; ``max_rc_hz``;
-    ``local_ip`` the address to bind (all interfaces by default; the twin's tests use loopback)."""
+    ``local_ip`` the address to bind (all interfaces by default; the twin's tests use loopback).
+
+    ``keepalive_s`` is 3 s, not the 10 s one might take from the 15 s auto-land: at 10 s a single lost
+    ``command`` lets an idle drone (one that took off while another's takeoff is retried) land itself, which
+    against the twin at 20% loss ended flight days; at 3 s four in a row must be lost."""
 
     def __init__(self, ip: str, cmd_port: int = 8889, state_port: int = 8890, rc_full_scale: float = 2.0,
-                 yaw_full_scale: float = 1.75, watchdog_s: float = 0.3, keepalive_s: float = 10.0,
+                 yaw_full_scale: float = 1.75, watchdog_s: float = 0.3, keepalive_s: float = 3.0,
                  timeout_s: float = 0.5, retries: int = 5, max_rc_hz: float = 100.0, local_ip: str = ""):
         try:
             ipaddress.IPv4Address(ip)
@@ -128,6 +133,7 @@ class TelloLink:
         self.flying = False
         self.sticks_sent = (0, 0, 0, 0)
         self._socket: socket.socket | None = None
+        self._keepalive_socket: socket.socket | None = None
         self._receiver: StateReceiver | None = None
         self._command_lock = threading.Lock()
         self._last_velocity = 0.0
@@ -143,6 +149,8 @@ class TelloLink:
             return
         self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._socket.bind((self.local_ip, 0))
+        self._keepalive_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._keepalive_socket.bind((self.local_ip, 0))
         try:
             self._receiver = StateReceiver.acquire(self.local_ip, self.state_port)
             self._control("command")
@@ -162,9 +170,10 @@ class TelloLink:
         if self._receiver is not None:
             self._receiver.release()
             self._receiver = None
-        if self._socket is not None:
-            self._socket.close()
-            self._socket = None
+        for sock in (self._socket, self._keepalive_socket):
+            if sock is not None:
+                sock.close()
+        self._socket = self._keepalive_socket = None
 
     def __enter__(self) -> TelloLink:
         self.connect()
@@ -290,6 +299,16 @@ class TelloLink:
                 log.warning("Tello %s: no answer to %r (try %d of %d)", self.ip, command, attempt + 1, self.retries)
         raise TelloError(f"Tello {self.ip} did not answer {command!r} ({self.retries} tries, {timeout} s each)")
 
+    def _keepalive(self) -> None:
+        """``command`` from a socket of its own, answers unread: its "ok" then never reaches the command socket,
+        where, arriving late, it could pass for the answer to the next command."""
+        sock = self._keepalive_socket
+        if sock is None:
+            return
+        self._drain(sock)
+        sock.sendto(b"command", (self.ip, self.cmd_port))
+        self._last_command = time.monotonic()
+
     @staticmethod
     def _drain(sock: socket.socket) -> None:
         sock.setblocking(False)
@@ -310,10 +329,7 @@ class TelloLink:
                 if self.flying and self.sticks_sent != (0, 0, 0, 0) and now - self._last_velocity > self.watchdog_s:
                     log.warning("Tello %s: no velocity for %.2f s, hovering", self.ip, now - self._last_velocity)
                     self._send_rc((0, 0, 0, 0))
-                if now - self._last_command > self.keepalive_s and self._command_lock.acquire(blocking=False):
-                    try:
-                        self._send(b"command")
-                    finally:
-                        self._command_lock.release()
+                if now - self._last_command > self.keepalive_s:
+                    self._keepalive()
             except OSError:
                 return

@@ -147,6 +147,7 @@ class FakeTello:
         self.address = self.socket.getsockname()
         self.received = []
         self.script = {}
+        self.delays = {}  # seconds before answering a command
         self._thread = threading.Thread(target=self._serve, daemon=True)
         self._running = True
         self._thread.start()
@@ -162,6 +163,7 @@ class FakeTello:
                 return
             text = data.decode()
             self.received.append(text)
+            time.sleep(self.delays.get(text, 0.0))
             for sender, reply in self.script.get(text, [(self.socket, "ok")]):
                 sender.sendto(reply.encode(), client)
 
@@ -189,6 +191,21 @@ def test_replies_from_strangers_and_stale_replies_are_never_taken(state_port):
         link.close()
     finally:
         stranger.close()
+        fake.close()
+
+
+def test_a_keepalive_s_late_answer_never_passes_for_the_answer_to_the_next_command(state_port):
+    fake = FakeTello()
+    try:
+        link = TelloLink(fake.address[0], cmd_port=fake.address[1], state_port=state_port, local_ip="127.0.0.1",
+                         timeout_s=1.0, keepalive_s=0.2)
+        link.connect()
+        fake.delays["command"] = 0.15
+        fake.script["battery?"] = [(fake.socket, "64")]
+        assert wait_for(lambda: fake.received.count("command") >= 2)  # a keepalive went, its "ok" is on its way
+        assert link.query("battery?") == "64"
+        link.close()
+    finally:
         fake.close()
 
 
