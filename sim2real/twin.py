@@ -108,22 +108,26 @@ class TelloTwin:
         self.dt = 1.0 / ctrl_hz
         self._lock = threading.Lock()
         self.drones: list[_Drone] = []
+        self._running = False
+        self._threads: list[threading.Thread] = []
+        self._pose_socket = None
         try:
             for k in range(self.n):
                 ip = f"{host_prefix}{first + k}"
                 sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-                sock.bind((ip, cmd_port))
+                try:
+                    sock.bind((ip, cmd_port))  # not shared: a second twin on these addresses would take its replies
+                except OSError as exc:
+                    sock.close()
+                    raise OSError(exc.errno, f"the twin cannot serve drone {k} at {ip}:{cmd_port}: {exc.strerror} "
+                                             f"(another twin or SDK server there?)") from None
                 self.drones.append(_Drone(ip, sock, positions[k]))
         except OSError:
             self.close()
             raise
         self._pose_time = time.monotonic()
-        self._pose_socket = None
         if self._pose_target is not None:
             self._pose_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._running = False
-        self._threads: list[threading.Thread] = []
 
     @property
     def addresses(self) -> list[str]:
@@ -145,7 +149,7 @@ class TelloTwin:
         self._threads = []
         for drone in self.drones:
             drone.socket.close()
-        if getattr(self, "_pose_socket", None) is not None:
+        if self._pose_socket is not None:
             self._pose_socket.close()
             self._pose_socket = None
         if getattr(self, "sim", None) is not None:

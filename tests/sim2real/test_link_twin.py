@@ -259,3 +259,12 @@ def test_a_drone_on_its_side_is_set_upright_only_when_every_drone_is_down():
         assert state.pos[1, :2] == pytest.approx([0.0, 0.5])  # the other stays where it is
     finally:
         twin.close()
+
+
+def test_a_second_twin_on_the_same_addresses_is_refused_naming_the_address():
+    with TelloTwin(n_drones=2) as twin:
+        with pytest.raises(OSError, match=f"cannot serve drone 0 at {twin.addresses[1]}:8889"):
+            TelloTwin(n_drones=1, first=int(twin.addresses[1].rsplit(".", 1)[1]))
+        link = link_to(twin, 0)  # the first twin serves on, untouched
+        assert link.query("battery?") == str(twin.drones[0].battery)
+        link.close()
