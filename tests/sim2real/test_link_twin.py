@@ -116,9 +116,8 @@ def test_an_unanswered_landing_is_confirmed_only_by_a_state_that_says_the_drone_
         link = link_to(twin, 0, retries=6)
         try:
             link.takeoff()
-            while on_the_floor and link.state.get("h", 100) > 5:  # flown down onto the floor, motors running, as
-                link.send_velocity(0.0, 0.0, -1.0, 0.0)            # a chaser that fell after a capture lies there
-                time.sleep(0.05)
+            if on_the_floor:  # flown down onto the floor, motors running, as a chaser that fell after a capture lies
+                assert wait_for(lambda: link.send_velocity(0.0, 0.0, -1.0, 0.0) and link.state.get("h", 100) <= 5)
             if lost == "answers":  # every answer lost from now on: the drone lands, its "ok" never arrives
                 monkeypatch.setattr(twin, "_reply", lambda drone, address, text: None)
             else:  # the land commands lost on the way: the drone flies on
