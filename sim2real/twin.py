@@ -152,7 +152,7 @@ class TelloTwin:
         if self._pose_socket is not None:
             self._pose_socket.close()
             self._pose_socket = None
-        if getattr(self, "sim", None) is not None:
+        if self.sim is not None:
             self.sim.close()
             self.sim = None
 

@@ -260,7 +260,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self.perturbations.started(self.sim)
         pos = self.sim.positions
         self._history.start(self._frames())
-        return self._observations(self.agents, self._gathered()), self._infos(pos, self.agents, everyone=True)
+        return self._observations(self.agents, self._gathered()), self._infos(pos, self.agents)
 
     def step(self, actions):
         live = self.agents
@@ -271,11 +271,11 @@ class PursuitEvasionEnv(ParallelEnv):
         self._command(actions, live)
         total, result, crashed, pos = self._fly()
         all_rewards = total.tolist()
-        everyone = len(live) == self.config.n_drones
-        rewards = dict(zip(live, all_rewards)) if everyone else {a: all_rewards[self._row[a]] for a in live}
+        rewards = (dict(zip(live, all_rewards)) if len(live) == self.config.n_drones
+                   else {a: all_rewards[self._row[a]] for a in live})
         outcome = result.outcome
         observations = self._observations(live, self._advance_history())
-        infos = self._infos(pos, live, everyone)
+        infos = self._infos(pos, live)
         if outcome is None and not crashed:  # the common step: everyone flies on
             terminations = dict.fromkeys(live, False)
             truncations = terminations.copy()
@@ -411,10 +411,9 @@ class PursuitEvasionEnv(ParallelEnv):
     def _observations(self, agents, flat):
         return {agent: flat[self._obs_slice[agent]] for agent in agents}
 
-    def _infos(self, pos, agents, everyone=False):
-        """The infos, holding views of ``pos``, a copy of the simulator's positions made for this step (rows in
-        the agents' order when ``everyone`` is in the game)."""
-        rows = pos if everyone else (pos[self._row[agent]] for agent in agents)
+    def _infos(self, pos, agents):
+        """The infos, holding views of ``pos``, a copy of the simulator's positions made for this step."""
+        rows = pos if len(agents) == len(pos) else (pos[self._row[agent]] for agent in agents)
         infos = {agent: {"pos": row} for agent, row in zip(agents, rows)}
         if self.perturbations.randomization.laws:
             for agent, info in infos.items():

@@ -93,7 +93,8 @@ class Referee:
         `Simulator.contacts`) and the new positions (n, 3); chasers that crashed leave the game."""
         cfg, active = self.config, self.active
         rewards = self._rewards.copy()
-        if not contacts and not self._by_distance and step < cfg.max_steps:  # nothing touched: the common step
+        only_contacts_end_it = not self._by_distance and step < cfg.max_steps
+        if not contacts and only_contacts_end_it:  # nothing touched: the common step
             return self._quiet(pos, rewards)
         runner_hits, hit = set(), set()
         for a, b in contacts:
@@ -106,7 +107,7 @@ class Referee:
                     hit.add(a)
                 if isinstance(b, int) and active[b]:
                     hit.add(b)
-        if not runner_hits and not hit and not self._by_distance and step < cfg.max_steps:  # nothing happened
+        if not runner_hits and not hit and only_contacts_end_it:  # touches that are no event
             return self._quiet(pos, rewards)
         crashed = tuple(sorted(hit))
         # the chasers in the game when the step began: a capture is theirs, even by one that crashed doing it
