@@ -8,7 +8,8 @@ runner-target line at the episode's angle), then run the policies at ``rate_hz``
 headings (velocities estimated from mocap), judged by the simulator's referee with its distance rule (capture
 within 0.35 m, arrival within 0.20 m), plus a geofence: a runner that leaves the room less ``geofence_margin``
 crashes, a chaser that does hovers out of the game. At the end every drone hovers, flies back over its home
-(``home`` in the YAML, when given: so that none lands on another) and lands.
+(``home`` in the YAML, when given: so that none lands on another; clear of the box first, and a drone that came
+down is left where it lies) and lands.
 
 Safety, whatever goes wrong: a body the mocap has lost (older than its ``stale_s``) hovers its drone until it
 is seen again, and one lost for longer than ``lost_abort_s`` ends the episode; a drone whose state stops coming for
@@ -56,6 +57,9 @@ ROLES_IN_ORDER = ("runner", "chaser_0", "chaser_1")
 FLIGHT_HOMES = ((1.0, 1.3), (0.0, 2.5), (0.0, 0.1))  # the twin's default parking spots [m], near the starts
 HOME_HEIGHT = 1.0  # m: the lowest layer of the flights to the starts and home
 LAYER_SPACING = 0.5  # m between the layers: drone k crosses the room at HOME_HEIGHT + k * LAYER_SPACING
+BOX_CLEARANCE = 0.4  # m: the layers pass this far above the target box, and a drone climbs this far beside it
+DOWN_HEIGHT = 0.2  # m: a drone lower than this after an episode has come down (a capture is a collision)
+SETTLE_S = 1.0  # s: every drone hovers this long after an episode before it flies home
 WARM_LEAD_S = 0.0015  # s: how long before a frame is due the policies are run once to have their weights in cache
 
 
@@ -226,9 +230,9 @@ class FlightDay:
             try:
                 self._preflight()
                 self._together("takeoff")
-                self._fly_layered(starts, writer)
+                self._fly_layered(starts, spawn.target, writer)
                 row.update(self._play(spawn.target, writer))
-                self._go_home(writer)
+                self._go_home(spawn.target, writer)
             except (FlightAbort, TelloError) as exc:
                 row["reason"] = str(exc)
                 log.error("episode %d aborted: %s", seed, exc)
@@ -270,44 +274,104 @@ class FlightDay:
             target = box.position if box is not None and box.valid else None
         return pos, vel, yaws, seen, target, arrived
 
-    def _go_home(self, writer) -> None:
+    def _go_home(self, scenario_target, writer) -> None:
         """After an episode, every drone back over its home before the landing, so that none lands on another
-        (where that fails, they land where they are)."""
+        (where that fails, they land where they are). A drone beside or under the box first flies clear of it
+        (`_clear_of_box`); one that came down stays where it lies (``leave_fallen`` of `_fly_to`)."""
         if not self.homes:
             return
         try:
-            self._fly_layered(np.array([[x, y, HOME_HEIGHT] for x, y in self.homes]), writer, tolerance=0.25,
-                              land_from_layers=True)
+            self._hover(SETTLE_S, writer)
+            pos, _, _, _, target, _ = self._measure()
+            target = scenario_target if target is None else target
+            flying = self._fly_to(self._clear_of_box(pos, target), writer, tolerance=0.25, leave_fallen=True)
+            self._fly_layered(np.array([[x, y, HOME_HEIGHT] for x, y in self.homes]), target, writer,
+                              tolerance=0.25, land_from_layers=True, moving=flying, leave_fallen=True)
         except FlightAbort as exc:
             log.warning("not all drones got home (%s): landing where they are", exc)
 
-    def _fly_layered(self, targets, writer, tolerance: float | None = None, land_from_layers: bool = False):
+    def _hover(self, seconds: float, writer) -> None:
+        """Every drone told to stop where it is, for ``seconds``: one still moving when an episode ends (the runner
+        flies into the box it reaches) brakes before it is sent anywhere."""
+        end, ticker, lost_since = time.monotonic() + seconds, _Ticker(self.config.rate_hz), {}
+        while time.monotonic() < end:
+            pos, _, yaws, seen, _, arrived = self._measure()
+            self._check_alive(seen, lost_since)
+            writer.tick(pos, yaws, [self.links[role].send_velocity(0.0, 0.0, 0.0, 0.0) for role in self.config.roles],
+                        arrived, {})
+            ticker.wait()
+
+    def _clear_of_box(self, pos, box_centre) -> np.ndarray:
+        """Where each drone can climb without touching the box: a drone closer than ``BOX_CLEARANCE`` to the box's
+        footprint and below its top (one that flew into the box, or fell under it) moves straight out from the
+        box's centre until it is that far from the footprint, and one under the box also down to that far below
+        it (pressed against the box from below, only a descent frees it); the others stay where they are."""
+        half = self.game.arena.target_half_extents
+        bottom, top = box_centre[2] - half[2], box_centre[2] + half[2]
+        outside = np.maximum(np.abs(pos[:, :2] - box_centre[:2]) - half[:2], 0.0)
+        near = (np.linalg.norm(outside, axis=1) < BOX_CLEARANCE) & (pos[:, 2] < top + BOX_CLEARANCE)
+        away = pos[:, :2] - box_centre[:2]
+        length = np.linalg.norm(away, axis=1, keepdims=True)
+        away = np.where(length > 1e-6, away / np.maximum(length, 1e-6), [1.0, 0.0])
+        clear = pos.copy()
+        clear[near, :2] = box_centre[:2] + away[near] * (np.linalg.norm(half[:2]) + BOX_CLEARANCE)
+        under = near & (pos[:, 2] < bottom)
+        clear[under, 2] = bottom - BOX_CLEARANCE
+        lo, hi = self.game.arena.bounds() + np.array([[1.0], [-1.0]]) * self.config.geofence_margin
+        return np.clip(clear, lo, hi)
+
+    def _fly_layered(self, targets, box_centre, writer, tolerance: float | None = None,
+                     land_from_layers: bool = False, moving=None, leave_fallen: bool = False) -> None:
         """Every drone to ``targets`` without crossing another's path: up or down to its own layer where it is,
         across the room in that layer, then (unless it lands from there) to its target's height. Flown straight,
-        drones going home after a capture met on the way and one landed on another."""
+        drones going home after a capture met on the way and one landed on another. ``moving`` and
+        ``leave_fallen`` as for `_fly_to`."""
         pos = self._measure()[0]
-        layers = HOME_HEIGHT + LAYER_SPACING * np.arange(len(targets))
-        self._fly_to(np.column_stack([pos[:, :2], layers]), writer, tolerance)
-        self._fly_to(np.column_stack([targets[:, :2], layers]), writer, tolerance)
+        layers = self._layers(pos, targets, box_centre)
+        moving = self._fly_to(np.column_stack([pos[:, :2], layers]), writer, tolerance, moving, leave_fallen)
+        moving = self._fly_to(np.column_stack([targets[:, :2], layers]), writer, tolerance, moving, leave_fallen)
         if not land_from_layers:
-            self._fly_to(targets, writer, tolerance)
+            self._fly_to(targets, writer, tolerance, moving, leave_fallen)
+
+    def _layers(self, pos, targets, box_centre) -> np.ndarray:
+        """The heights at which the drones cross the room: drone k at ``HOME_HEIGHT + k * LAYER_SPACING``, all
+        raised until the lowest passes ``BOX_CLEARANCE`` above the box (centred at ``box_centre``, standing in the
+        room at the drones' height) when a drone's way across, in a layer at the box's height, would pass it."""
+        layers = HOME_HEIGHT + LAYER_SPACING * np.arange(len(targets))
+        half = self.game.arena.target_half_extents
+        at_box_height = np.abs(layers - box_centre[2]) < half[2] + BOX_CLEARANCE
+        start, way = pos[:, :2] - box_centre[:2], targets[:, :2] - pos[:, :2]
+        along = np.clip(-(start * way).sum(axis=1) / np.maximum((way * way).sum(axis=1), 1e-12), 0.0, 1.0)
+        closest = np.linalg.norm(start + along[:, None] * way, axis=1)  # of each way to the box's centre
+        if np.any(at_box_height & (closest < np.linalg.norm(half[:2]) + BOX_CLEARANCE)):
+            layers += max(0.0, box_centre[2] + half[2] + BOX_CLEARANCE - layers[0])
+        return layers
 
     def _toward(self, error) -> np.ndarray:
         """The world velocity that closes a position ``error`` [m]: proportional, at most ``approach_speed``."""
         return np.clip(1.5 * error, -self.config.approach_speed, self.config.approach_speed)
 
-    def _fly_to(self, starts, writer, tolerance: float | None = None) -> None:
-        """Every drone to its start with a proportional approach at most ``approach_speed``, heading kept."""
+    def _fly_to(self, starts, writer, tolerance: float | None = None, moving=None,
+                leave_fallen: bool = False) -> np.ndarray:
+        """Every drone in ``moving`` (default: all) to its start with a proportional approach at most
+        ``approach_speed``, heading kept; the others hover. With ``leave_fallen`` (the flight home) a drone lower
+        than ``DOWN_HEIGHT`` has come down (a capture is a collision) and is left where it lies until the
+        landing: flown, it would skid across the floor on its side. Returns ``moving`` less those."""
         tolerance = self.config.start_tolerance if tolerance is None else tolerance
+        moving = np.ones(len(starts), bool) if moving is None else np.array(moving, bool)
         deadline = time.monotonic() + self.config.start_timeout_s
         ticker = _Ticker(self.config.rate_hz)
         lost_since = {}
         while True:
             pos, _, yaws, seen, _, arrived = self._measure()
             self._check_alive(seen, lost_since)
-            error = starts - pos
-            if np.all(np.linalg.norm(error[seen], axis=1) < tolerance) and seen.all():
-                return
+            if leave_fallen and np.any(fallen := moving & seen & (pos[:, 2] < DOWN_HEIGHT)):
+                log.warning("%s came down: left where it lies until the landing",
+                            [role for role, down in zip(self.config.roles, fallen) if down])
+                moving &= ~fallen
+            error = np.where(moving[:, None], starts - pos, 0.0)
+            if np.all(np.linalg.norm(error[seen], axis=1) < tolerance) and seen[moving].all():
+                return moving
             if time.monotonic() > deadline:
                 raise FlightAbort(f"the drones did not reach their starts in {self.config.start_timeout_s} s")
             sticks = []

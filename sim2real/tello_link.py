@@ -11,8 +11,8 @@
   drone answers to it. Replies from any other address are ignored: a link talks only to the drone it was given.
 - A reply is matched to its command: replies still queued (late or duplicated datagrams) are discarded before a
   command is sent; control commands wait for "ok" (takeoff and land for seconds) and raise `TelloError` on
-  "error" or silence (a landing whose "ok" was lost counts as done once the drone's state says it is down and
-  its motors are off);
+  "error" or silence (a takeoff or landing whose "ok" was lost counts as done once the drone's state says it
+  is hovering at its takeoff height, or down with its motors off);
   ``rc`` is never answered and is sent at most ``max_rc_hz`` times a second.
 - The state port is shared by every drone (8890 on a real network): one `StateReceiver` per port and process
   demultiplexes the datagrams by source address, so each link reads its own drone's state.
@@ -36,6 +36,9 @@ log = logging.getLogger(__name__)
 CONTROL_TIMEOUTS = {"takeoff": 8.0, "land": 10.0}  # seconds per try (a Tello takes 3-6 s); others: ``timeout_s``
 FLOOR_HEIGHT_CM = 10  # the state's "h" (cm above the takeoff point) of a drone that has landed
 MOTORS_STILL_S = 1.5  # the state's "time" (motor seconds, whole) unchanged this long: the motors are off
+AIRBORNE_HEIGHT_CM = 50  # the state's "h" of a drone whose takeoff is done (a Tello climbs to about 80 cm)...
+AIRBORNE_VZ_DMS = 1  # ... once it no longer climbs: "vgz" at most this [dm/s]
+SETTLED_POLL_S = 0.1  # how often an unanswered takeoff or landing checks the drone's state
 
 
 class TelloError(RuntimeError):
@@ -188,7 +191,9 @@ class TelloLink:
 
     # ------------------------------------------------------------------ commands
     def takeoff(self) -> None:
-        self._control("takeoff")
+        """Take off, waiting until the drone says "ok" or, where that answer was lost, until a state it sent after
+        the command says it hovers at its takeoff height (`_airborne_since`)."""
+        self._control("takeoff", settled=self._airborne_since)
         self.flying = True
 
     def land(self, wait: bool = True) -> None:
@@ -273,10 +278,18 @@ class TelloLink:
         return (received > sent and state.get("h", FLOOR_HEIGHT_CM + 1) <= FLOOR_HEIGHT_CM
                 and received - state.get("time_since", received) >= MOTORS_STILL_S)
 
+    def _airborne_since(self, sent: float) -> bool:
+        """Whether a state received after time ``sent`` says the drone's takeoff is done: "h" at least
+        ``AIRBORNE_HEIGHT_CM`` and no longer climbing."""
+        state = self.state
+        return (state.get("received", -1.0) > sent and state.get("h", 0) >= AIRBORNE_HEIGHT_CM
+                and abs(state.get("vgz", AIRBORNE_VZ_DMS + 1)) <= AIRBORNE_VZ_DMS)
+
     def _exchange(self, command: str, timeout: float, settled=None) -> str:
-        """Send ``command`` and return the drone's answer, retrying on silence; stale replies are dropped. A try
-        that goes unanswered counts as "ok" when ``settled(time the command was first sent)`` says the command
-        has taken effect."""
+        """Send ``command`` and return the drone's answer, retrying on silence; stale replies are dropped. While
+        no answer has come, ``settled(time the command was first sent)`` is asked every ``SETTLED_POLL_S``: once
+        it says the command has taken effect, that counts as "ok" (the next try would only wait for the same
+        answer again)."""
         sock = self._require_socket()
         first_sent = time.monotonic()
         with self._command_lock:
@@ -285,17 +298,18 @@ class TelloLink:
                 self._send(command.encode("ascii"))
                 deadline = time.monotonic() + timeout
                 while (left := deadline - time.monotonic()) > 0:
-                    sock.settimeout(left)
+                    sock.settimeout(left if settled is None else min(left, SETTLED_POLL_S))
                     try:
                         data, source = sock.recvfrom(1024)
                     except TimeoutError:
-                        break
+                        if settled is not None and settled(first_sent):
+                            log.warning("Tello %s: %r unanswered, but its state says it took effect", self.ip,
+                                        command)
+                            return "ok"
+                        continue
                     if source != (self.ip, self.cmd_port):
                         continue  # not our drone
                     return data.decode("ascii", errors="replace").strip()
-                if settled is not None and settled(first_sent):
-                    log.warning("Tello %s: %r unanswered, but its state says it took effect", self.ip, command)
-                    return "ok"
                 log.warning("Tello %s: no answer to %r (try %d of %d)", self.ip, command, attempt + 1, self.retries)
         raise TelloError(f"Tello {self.ip} did not answer {command!r} ({self.retries} tries, {timeout} s each)")
 

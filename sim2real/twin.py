@@ -14,7 +14,8 @@ nothing, anything else with "error"; and it sends its state string 10 times a se
 of the last client that sent ``command``. Sticks become body velocities through
 `pb_pursuit.sim2real.protocol.velocities_from_sticks`, reach the simulated drone after ``latency_s`` and are
 flown by the Simulator's Tello-like onboard controller, in real time. ``takeoff`` climbs to 0.8 m and answers
-once there ("error" if it cannot within 6 s); ``land`` descends and answers on the floor; a landed drone, or
+once there ("error" if it cannot within 6 s); ``land`` descends and answers on the floor (or on whatever the
+drone came down on, once it has not sunk for ``STOPPED_SINKING_S``); a landed drone, or
 one whose motors were stopped, is held on the floor. Like a Tello, a flying drone that hears nothing for
 ``auto_land_s`` (15 s) lands itself. A drone that came down on its side (a capture is a collision) refuses to
 take off, as a Tello does, unless every drone is down: then the twin sets it upright where it lies (a little
@@ -50,6 +51,8 @@ TAKEOFF_LIMIT_S = 6.0  # a takeoff that has not reached its height by then answe
 TIPPED_DEG = 45.0  # a landed drone tilted more than this lies on its side
 UPRIGHT_MARGIN = 0.3  # m from the walls where a drone found against one is set down
 CLIMB_SPEED, SINK_SPEED = 0.6, 0.4  # m/s
+STOPPED_SINKING_S = 0.5  # a landing drone that has not sunk for this long is down (on the floor, or on whatever
+                         # it came down on: a drone on its side against a wall, on another drone)
 REST_HEIGHT = 0.1  # m: a parked drone's centre (its collider clear of the floor at reset)
 STATE_HZ = 10.0
 
@@ -68,6 +71,7 @@ class _Drone:
         self.commands = collections.Counter()
         self.heard = time.monotonic()  # when a datagram last reached it
         self.climbing = 0.0  # seconds of the takeoff in progress
+        self.not_sinking = 0.0  # seconds of the landing in progress without a descent
 
 
 class TelloTwin:
@@ -228,7 +232,7 @@ class TelloTwin:
                     return  # "ok" once at the takeoff height
             elif command == "land":
                 if drone.mode in ("flying", "taking_off"):
-                    drone.mode, drone.pending = "landing", address
+                    drone.mode, drone.pending, drone.not_sinking = "landing", address, 0.0
                     drone.sticks.clear()
                     drone.current = (0, 0, 0, 0)
                     return  # "ok" once on the floor
@@ -303,9 +307,9 @@ class TelloTwin:
             with self._lock:
                 if self.sim is None:
                     return
-                pos = self.sim.state.pos
+                pos, vel = self.sim.state.pos, self.sim.state.vel
                 for k, drone in enumerate(self.drones):
-                    commands[k] = self._command(drone, pos[k], time.monotonic())
+                    commands[k] = self._command(drone, pos[k], vel[k], time.monotonic())
                 self.sim.step(commands)
                 self._pose_time = time.monotonic()
                 sock, frame = self._pose_socket, None
@@ -318,7 +322,7 @@ class TelloTwin:
                 except OSError:
                     pass  # nobody listening yet, or closing
 
-    def _command(self, drone: _Drone, pos, now: float) -> np.ndarray:
+    def _command(self, drone: _Drone, pos, vel, now: float) -> np.ndarray:
         """This tick's body velocity command of one drone, and its mode's progress (replies on arrival)."""
         if drone.mode != "landed":
             drone.motor_time += self.dt
@@ -337,7 +341,8 @@ class TelloTwin:
                 self._finish(drone, "error")
             return np.array([0.0, 0.0, CLIMB_SPEED, 0.0])
         if drone.mode == "landing":
-            if pos[2] <= drone.start[2] + 0.05:
+            drone.not_sinking = drone.not_sinking + self.dt if vel[2] > -0.05 else 0.0
+            if pos[2] <= drone.start[2] + 0.05 or drone.not_sinking >= STOPPED_SINKING_S:
                 drone.mode = "landed"
                 self._finish(drone)
             return np.array([0.0, 0.0, -SINK_SPEED, 0.0])

@@ -134,6 +134,8 @@ def test_a_rigid_body_lost(config_file, caplog, seconds, aborted):
     if aborted:
         assert "mocap lost chaser_0" in row["reason"] and "mocap lost chaser_0" in caplog.text
     assert row["landed"] and modes == ["landed"] * 3
+    # the straight runner flies into the box it reaches: it gets clear of it (or lies where it fell) on the way home
+    assert "not all drones got home" not in caplog.text
 
 
 def test_a_drone_that_stops_answering_mid_flight(config_file, caplog):

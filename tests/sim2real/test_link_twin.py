@@ -137,6 +137,40 @@ def test_an_unanswered_landing_is_confirmed_only_by_a_state_that_says_the_drone_
             link.close()
 
 
+def test_a_takeoff_and_a_landing_whose_answers_are_lost_end_when_the_state_says_so(state_port, monkeypatch):
+    # the tries keep their real lengths (takeoff 8 s, landing 10 s): waiting one out would fail the time limits
+    with TelloTwin(n_drones=1, state_port=state_port) as twin:
+        link = link_to(twin, 0)
+        try:
+            monkeypatch.setattr(twin, "_reply", lambda drone, address, text: None)  # every answer lost from now on
+            started = time.monotonic()
+            link.takeoff()  # no TelloError: the state says it hovers at its takeoff height
+            assert time.monotonic() - started < 5.0 and twin.modes() == ["flying"] and link.flying
+            assert link.state["h"] >= tello_link.AIRBORNE_HEIGHT_CM and twin.drones[0].commands["takeoff"] == 1
+            started = time.monotonic()
+            link.land()
+            assert time.monotonic() - started < 7.0 and twin.modes() == ["landed"] and not link.flying
+            assert twin.drones[0].commands["land"] == 1
+        finally:
+            link.emergency()
+            link.close()
+
+
+def test_a_takeoff_that_never_arrives_is_not_taken_for_one(state_port, monkeypatch):
+    monkeypatch.setitem(tello_link.CONTROL_TIMEOUTS, "takeoff", 1.0)
+    with TelloTwin(n_drones=1, state_port=state_port) as twin:
+        link = link_to(twin, 0, retries=2)
+        try:
+            handle = twin._handle
+            monkeypatch.setattr(twin, "_handle", lambda drone, command, address: None if command == "takeoff"
+                                else handle(drone, command, address))
+            with pytest.raises(TelloError, match="did not answer 'takeoff'"):
+                link.takeoff()
+            assert twin.modes() == ["landed"] and not link.flying
+        finally:
+            link.close()
+
+
 class FakeTello:
     """A UDP endpoint that answers what a test tells it to, from where a test tells it to."""
 
