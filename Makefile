@@ -25,8 +25,10 @@ lint: $(STAMP)
 	$(BIN)/pyright
 	$(BIN)/python -m pytest -q tests/test_layers.py
 
+# two workers (pytest-xdist): the flight-day tests, which fly the twin in real time and mostly sleep, run in one
+# while the other trains; tests/conftest.py keeps every test that serves the twin in that one worker
 test: lint
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup tests
 
 bench: $(STAMP)
 	$(BIN)/pb-pursuit bench

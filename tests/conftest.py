@@ -3,6 +3,18 @@ import pytest
 
 from pb_pursuit import Simulator, TelloParams, pursuit_evasion_v0
 
+TWIN_MODULES = {"test_flight_day.py", "test_link_twin.py", "test_mocap.py", "test_imports.py"}
+
+
+def pytest_collection_modifyitems(items):
+    """The tests that serve the twin run in one worker, one after another, when the suite runs in parallel
+    (`make test`: pytest-xdist's ``--dist loadgroup``): a twin's drones bind 127.0.0.2-4:8889, so two twins
+    cannot fly at once. They spend their time in real-time flight, mostly asleep, while the other worker trains."""
+    for item in items:
+        code = getattr(item, "callspec", None) and item.callspec.params.get("code")
+        if item.path.name in TWIN_MODULES or (isinstance(code, str) and "twin" in code.lower()):
+            item.add_marker(pytest.mark.xdist_group("twin"))
+
 
 @pytest.fixture(scope="session")
 def tello():
