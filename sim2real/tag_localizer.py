@@ -59,8 +59,7 @@ class TagLocalizer:
     """See the module docstring. ``history``: how many recent estimates `fused` uses."""
 
     def __init__(self, camera_matrix, tag_size: float, dist_coeffs=None, family: str = "tag36h11",
-                 target_offset: float = 0.1, tag_ids=None, outlier_m: float = 0.1, history: int = 30,
-                 threads: int = 1):
+                 target_offset: float = 0.1, tag_ids=None, outlier_m: float = 0.1, history: int = 30):
         self.camera_matrix = check_array("camera_matrix", camera_matrix, (3, 3))
         self.tag_size = check_positive("tag_size [m]", tag_size)
         self.target_offset = float(target_offset)
@@ -68,7 +67,7 @@ class TagLocalizer:
         self.tag_ids = None if tag_ids is None else set(tag_ids)
         self.outlier_m = check_positive("outlier_m [m]", outlier_m)
         self.estimates = collections.deque(maxlen=check_count("history", history, minimum=1))
-        self.detector = detector(family, nthreads=check_count("threads", threads, minimum=1))
+        self.detector = detector(family)
         self.last_detection_s = float("nan")
 
     def locate(self, gray, cam_to_world) -> np.ndarray | None:

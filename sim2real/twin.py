@@ -139,6 +139,9 @@ class TelloTwin:
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> TelloTwin:
+        """Serve the drones. The first physics tick runs here, before any datagram is read: on a fresh install it
+        compiles the simulator's kernels (seconds), which must not keep the drones' first answers waiting."""
+        self._tick(np.zeros((self.n, 4)))
         self._running = True
         for target, name in ((self._serve, "twin-sockets"), (self._fly, "twin-physics")):
             thread = threading.Thread(target=target, name=name, daemon=True)
@@ -304,23 +307,30 @@ class TelloTwin:
             if now < next_tick:
                 time.sleep(next_tick - now)
             next_tick += self.dt
-            with self._lock:
-                if self.sim is None:
-                    return
-                pos, vel = self.sim.state.pos, self.sim.state.vel
-                for k, drone in enumerate(self.drones):
-                    commands[k] = self._command(drone, pos[k], vel[k], time.monotonic())
-                self.sim.step(commands)
-                self._pose_time = time.monotonic()
-                sock, frame = self._pose_socket, None
-                if sock is not None:
-                    state = self.sim.state
-                    frame = pose_stream.format_poses(self._pose_time, self.bodies, state.pos, state.quat)
-            if frame is not None:  # sent outside the lock
-                try:
-                    sock.sendto(frame, self._pose_target)
-                except OSError:
-                    pass  # nobody listening yet, or closing
+            if not self._tick(commands):
+                return
+
+    def _tick(self, commands) -> bool:
+        """One control period of physics (``commands`` (n, 4) is scratch space) and its pose datagram; False once
+        the twin is closed."""
+        with self._lock:
+            if self.sim is None:
+                return False
+            pos, vel = self.sim.state.pos, self.sim.state.vel
+            for k, drone in enumerate(self.drones):
+                commands[k] = self._command(drone, pos[k], vel[k], time.monotonic())
+            self.sim.step(commands)
+            self._pose_time = time.monotonic()
+            sock, frame = self._pose_socket, None
+            if sock is not None:
+                state = self.sim.state
+                frame = pose_stream.format_poses(self._pose_time, self.bodies, state.pos, state.quat)
+        if frame is not None:  # sent outside the lock
+            try:
+                sock.sendto(frame, self._pose_target)
+            except OSError:
+                pass  # nobody listening yet, or closing
+        return True
 
     def _command(self, drone: _Drone, pos, vel, now: float) -> np.ndarray:
         """This tick's body velocity command of one drone, and its mode's progress (replies on arrival)."""

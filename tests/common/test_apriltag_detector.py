@@ -40,9 +40,9 @@ def test_the_library_order_is_what_crashes_here():
     assert done.returncode < 0, done.stderr[-2000:]  # killed by the signal, not a Python error
 
 
-def test_it_is_the_libraries_detector_otherwise():
+def test_it_is_the_libraries_detector_otherwise_on_one_thread():
     from pupil_apriltags import Detector
 
-    made = detector("tag36h11", nthreads=2)
-    assert isinstance(made, Detector) and made.params["nthreads"] == 2
+    made = detector("tag25h9")
+    assert isinstance(made, Detector) and made.params == dict(made.params, families=["tag25h9"], nthreads=1)
     assert made.detect(np.zeros((32, 32), np.uint8)) == []
