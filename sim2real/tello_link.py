@@ -12,7 +12,8 @@
 - A reply is matched to its command: replies still queued (late or duplicated datagrams) are discarded before a
   command is sent; control commands wait for "ok" (takeoff and land for seconds) and raise `TelloError` on
   "error" or silence (a takeoff or landing whose "ok" was lost counts as done once the drone's state says it
-  is hovering at its takeoff height, or down with its motors off);
+  is hovering at its takeoff height, or down with its motors off; one that the state shows no sign of within
+  ``UNSEEN_S`` is sent again);
   ``rc`` is never answered and is sent at most ``max_rc_hz`` times a second.
 - The state port is shared by every drone (8890 on a real network): one `StateReceiver` per port and process
   demultiplexes the datagrams by source address, so each link reads its own drone's state.
@@ -39,6 +40,8 @@ MOTORS_STILL_S = 1.5  # the state's "time" (motor seconds, whole) unchanged this
 AIRBORNE_HEIGHT_CM = 50  # the state's "h" of a drone whose takeoff is done (a Tello climbs to about 80 cm)...
 AIRBORNE_VZ_DMS = 1  # ... once it no longer climbs: "vgz" at most this [dm/s]
 SETTLED_POLL_S = 0.1  # how often an unanswered takeoff or landing checks the drone's state
+UNSEEN_S = 3.0  # a takeoff or landing the state shows no sign of after this long was lost on the way: sent again
+SINKING_CM = 10  # a landing has begun once "h" is this much lower than when it was sent
 
 
 class TelloError(RuntimeError):
@@ -192,18 +195,23 @@ class TelloLink:
     # ------------------------------------------------------------------ commands
     def takeoff(self) -> None:
         """Take off, waiting until the drone says "ok" or, where that answer was lost, until a state it sent after
-        the command says it hovers at its takeoff height (`_airborne_since`)."""
-        self._control("takeoff", settled=self._airborne_since)
+        the command says it hovers at its takeoff height (`_airborne_since`). A takeoff whose motors the state
+        has not shown running within ``UNSEEN_S`` was lost on the way and is sent again."""
+        self._control("takeoff", settled=self._airborne_since, started=self._motors_run_since)
         self.flying = True
 
     def land(self, wait: bool = True) -> None:
         """Land; with ``wait`` (the default) until the drone says "ok", or, where that answer was lost, until a
         state it sent after the command says it is down with its motors off (`_down_since`): on a lossy radio the
         "ok" of the landing may be the datagram that is lost, and the next try would wait for it again. Without
-        ``wait`` (a drone that no longer answers) the command is sent three times and not waited for."""
+        ``wait`` (a drone that no longer answers) the command is sent three times and not waited for. A landing
+        that the state has not shown begun (sinking by ``SINKING_CM``, or down) within ``UNSEEN_S`` was lost on
+        the way and is sent again."""
         self._send_rc((0, 0, 0, 0))
         if wait:
-            self._control("land", settled=self._down_since)
+            height = self.state.get("h", float("inf"))
+            self._control("land", settled=self._down_since, started=lambda sent: self._down_since(sent) or (
+                self.state.get("received", -1.0) > sent and self.state.get("h", height) <= height - SINKING_CM))
         else:
             for _ in range(3):
                 self._send(b"land")
@@ -263,8 +271,8 @@ class TelloLink:
         self._send(protocol.rc_command(*values))
         self.sticks_sent, self._last_rc = tuple(values), now
 
-    def _control(self, command: str, settled=None) -> None:
-        answer = self._exchange(command, CONTROL_TIMEOUTS.get(command, self.timeout_s), settled)
+    def _control(self, command: str, settled=None, started=None) -> None:
+        answer = self._exchange(command, CONTROL_TIMEOUTS.get(command, self.timeout_s), settled, started)
         if answer.lower() != "ok":
             raise TelloError(f"Tello {self.ip} answered {answer!r} to {command!r}")
 
@@ -278,6 +286,10 @@ class TelloLink:
         return (received > sent and state.get("h", FLOOR_HEIGHT_CM + 1) <= FLOOR_HEIGHT_CM
                 and received - state.get("time_since", received) >= MOTORS_STILL_S)
 
+    def _motors_run_since(self, sent: float) -> bool:
+        """Whether the drone's motor time "time" has changed since time ``sent``: its motors run."""
+        return self.state.get("time_since", -1.0) > sent
+
     def _airborne_since(self, sent: float) -> bool:
         """Whether a state received after time ``sent`` says the drone's takeoff is done: "h" at least
         ``AIRBORNE_HEIGHT_CM`` and no longer climbing."""
@@ -285,18 +297,20 @@ class TelloLink:
         return (state.get("received", -1.0) > sent and state.get("h", 0) >= AIRBORNE_HEIGHT_CM
                 and abs(state.get("vgz", AIRBORNE_VZ_DMS + 1)) <= AIRBORNE_VZ_DMS)
 
-    def _exchange(self, command: str, timeout: float, settled=None) -> str:
+    def _exchange(self, command: str, timeout: float, settled=None, started=None) -> str:
         """Send ``command`` and return the drone's answer, retrying on silence; stale replies are dropped. While
         no answer has come, ``settled(time the command was first sent)`` is asked every ``SETTLED_POLL_S``: once
         it says the command has taken effect, that counts as "ok" (the next try would only wait for the same
-        answer again)."""
+        answer again); and when ``started(time this try was sent)`` still says no after ``UNSEEN_S``, the
+        command never arrived, and the next try goes at once instead of at the end of this one."""
         sock = self._require_socket()
         first_sent = time.monotonic()
         with self._command_lock:
             for attempt in range(self.retries):
                 self._drain(sock)
                 self._send(command.encode("ascii"))
-                deadline = time.monotonic() + timeout
+                sent = time.monotonic()
+                deadline = sent + timeout
                 while (left := deadline - time.monotonic()) > 0:
                     sock.settimeout(left if settled is None else min(left, SETTLED_POLL_S))
                     try:
@@ -306,6 +320,8 @@ class TelloLink:
                             log.warning("Tello %s: %r unanswered, but its state says it took effect", self.ip,
                                         command)
                             return "ok"
+                        if started is not None and time.monotonic() - sent > UNSEEN_S and not started(sent):
+                            break  # it never arrived
                         continue
                     if source != (self.ip, self.cmd_port):
                         continue  # not our drone

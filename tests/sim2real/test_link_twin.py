@@ -156,6 +156,33 @@ def test_a_takeoff_and_a_landing_whose_answers_are_lost_end_when_the_state_says_
             link.close()
 
 
+def test_a_takeoff_and_a_landing_lost_on_the_way_go_again_once_the_state_shows_no_sign_of_them(state_port,
+                                                                                                 monkeypatch):
+    # the tries keep their real lengths (8 s, 10 s): the second command goes after UNSEEN_S, not at their end
+    with TelloTwin(n_drones=1, state_port=state_port) as twin:
+        link = link_to(twin, 0)
+        try:
+            handle, dropped = twin._handle, []
+
+            def drop_the_first(drone, command, address):
+                if command in ("takeoff", "land") and command not in dropped:
+                    dropped.append(command)
+                    return None
+                return handle(drone, command, address)
+
+            monkeypatch.setattr(twin, "_handle", drop_the_first)
+            started = time.monotonic()
+            link.takeoff()
+            assert tello_link.UNSEEN_S < time.monotonic() - started < 7.0 and twin.modes() == ["flying"]
+            started = time.monotonic()
+            link.land()
+            assert tello_link.UNSEEN_S < time.monotonic() - started < 8.0 and twin.modes() == ["landed"]
+            assert dropped == ["takeoff", "land"] and twin.drones[0].commands["takeoff"] == 1
+        finally:
+            link.emergency()
+            link.close()
+
+
 def test_a_takeoff_that_never_arrives_is_not_taken_for_one(state_port, monkeypatch):
     monkeypatch.setitem(tello_link.CONTROL_TIMEOUTS, "takeoff", 1.0)
     with TelloTwin(n_drones=1, state_port=state_port) as twin:
