@@ -205,12 +205,12 @@ class TelloLink:
         state it sent after the command says it is down with its motors off (`_down_since`): on a lossy radio the
         "ok" of the landing may be the datagram that is lost, and the next try would wait for it again. Without
         ``wait`` (a drone that no longer answers) the command is sent three times and not waited for. A landing
-        that the state has not shown begun (sinking by ``SINKING_CM``, or down) within ``UNSEEN_S`` was lost on
-        the way and is sent again."""
+        that the state has shown neither sinking by ``SINKING_CM`` nor done within ``UNSEEN_S`` was lost on the
+        way and is sent again."""
         self._send_rc((0, 0, 0, 0))
         if wait:
             height = self.state.get("h", float("inf"))
-            self._control("land", settled=self._down_since, started=lambda sent: self._down_since(sent) or (
+            self._control("land", settled=self._down_since, started=lambda sent: (
                 self.state.get("received", -1.0) > sent and self.state.get("h", height) <= height - SINKING_CM))
         else:
             for _ in range(3):
