@@ -233,14 +233,15 @@ def _load(settings, path: Path, venv):
     custom = {"learning_rate": ppo.learning_rate(settings), "lr_schedule": ppo.learning_rate(settings),
               "clip_range": settings.clip_range}
     if settings.recurrent:
-        from sb3_contrib import RecurrentPPO as algorithm
+        from sb3_contrib import RecurrentPPO
 
         from pb_pursuit.training.recurrent import SegmentedLstmPolicy
 
         custom["policy_class"] = SegmentedLstmPolicy  # a checkpoint saved with sb3-contrib's own class too
-    else:
-        from stable_baselines3 import PPO as algorithm
-    return algorithm.load(path, env=venv, device=settings.device, custom_objects=custom)
+        return RecurrentPPO.load(path, env=venv, device=settings.device, custom_objects=custom)
+    model = ppo.AutocastPPO.load(path, env=venv, device=settings.device, custom_objects=custom)
+    model.update_precision = settings.update_precision
+    return model
 
 
 def _save_learner(folder: Path, model, venv, contract: dict) -> None:

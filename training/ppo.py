@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
 from pb_pursuit.game import GameConfig
@@ -35,6 +36,26 @@ def use_threads(settings: PPOSettings) -> None:
     are batches of a few observations, and with the env processes busy on every core, torch's worker threads
     spin against them (docs/training.md, Throughput, has the measurement)."""
     torch.set_num_threads(settings.torch_threads)
+
+
+class AutocastPPO(PPO):
+    """SB3's PPO whose update runs in ``update_precision`` (the recipe's ``ppo.update_precision``, set on every
+    model built or loaded here): "bfloat16" runs the update's forward passes under torch's CPU autocast (their
+    backward passes follow them), while the weights, the optimizer state, the loss and the rollouts' forward
+    passes stay float32. Autocast wraps each forward pass alone, as torch's documentation has it: around the
+    whole update, its cache of the weights' bfloat16 copies would outlive the optimizer's steps."""
+
+    update_precision = "float32"
+
+    def train(self) -> None:
+        if self.update_precision != "bfloat16":
+            super().train()
+            return
+        self.policy.evaluate_actions = torch.autocast("cpu", dtype=torch.bfloat16)(self.policy.evaluate_actions)
+        try:
+            super().train()
+        finally:
+            del self.policy.evaluate_actions  # the class's own again
 
 
 class StageThreads(BaseCallback):
@@ -81,9 +102,9 @@ def build_model(settings: PPOSettings, venv, seed: int, tensorboard_log: str | N
         policy_kwargs.update(lstm_hidden_size=settings.lstm_hidden, n_lstm_layers=1, shared_lstm=False,
                              enable_critic_lstm=True)
         return RecurrentPPO(SegmentedLstmPolicy, venv, policy_kwargs=policy_kwargs, **common)
-    from stable_baselines3 import PPO
-
-    return PPO("MlpPolicy", venv, policy_kwargs=policy_kwargs, **common)
+    model = AutocastPPO("MlpPolicy", venv, policy_kwargs=policy_kwargs, **common)
+    model.update_precision = settings.update_precision
+    return model
 
 
 def export_policy(model, path, normalization: dict | None, **contract):

@@ -29,7 +29,7 @@ from importlib import resources
 from pathlib import Path
 
 from pb_pursuit.common.checks import check_choice, check_count, check_keys, check_switch, is_count
-from pb_pursuit.common.vocabulary import ROLES
+from pb_pursuit.common.vocabulary import ROLES, UPDATE_PRECISIONS
 from pb_pursuit.common.yaml_files import excerpt, read_yaml
 
 ACTIVATIONS = ("tanh", "relu", "sigmoid", "silu")  # silu is the released models' swish
@@ -109,6 +109,9 @@ class PPOSettings:
     device: str = "cpu"
     torch_threads: int = 1  # the learner's; the env processes use the cores, and spinning threads cost more
     update_threads: int = 0  # the learner's while it updates (the env processes wait then); 0: one per core
+    # the update's forward passes in bfloat16 under torch's CPU autocast (weights, optimizer and rollouts stay
+    # float32): faster where the CPU has bfloat16 instructions (docs/training.md); the shipped policies: float32
+    update_precision: str = "float32"
 
     def check(self, at):
         check_count(f"{at}.n_envs", self.n_envs, minimum=1, maximum=256)
@@ -141,6 +144,13 @@ class PPOSettings:
         check_choice(f"{at}.device", self.device, ("cpu", "cuda", "auto"))
         check_count(f"{at}.torch_threads", self.torch_threads, minimum=1, maximum=256)
         check_count(f"{at}.update_threads", self.update_threads, maximum=256)
+        check_choice(f"{at}.update_precision", self.update_precision, UPDATE_PRECISIONS)
+        if self.recurrent and self.update_precision != "float32":
+            raise ValueError(f"{at}.update_precision: a recurrent (LSTM) network updates in float32, got "
+                             f"{excerpt(self.update_precision)}")
+        if self.update_precision != "float32" and self.device != "cpu":
+            raise ValueError(f"{at}.update_precision {excerpt(self.update_precision)} is for device cpu (torch's CPU "
+                             f"autocast), got device {excerpt(self.device)}")
         rollout = self.n_envs * self.n_steps
         if rollout % self.batch_size:
             raise ValueError(f"{at}.batch_size ({self.batch_size}) must divide the rollout, n_envs x n_steps = "

@@ -77,6 +77,7 @@ def training_throughput(recipe: Recipe, team: str = "runner", rounds: int = 4, s
             model.learn(steps, callback=[threads, clock], reset_num_timesteps=False)
             learn_s[k], rollout_s[k] = time.perf_counter() - start, clock.seconds
     return {"team": team, "n_envs": recipe.ppo.n_envs, "net_arch": list(settings.net_arch), "rounds": rounds,
+            "update_precision": settings.update_precision,
             "raw_env_steps_per_s": round(rounds * steps / raw_s.sum()),
             "training_steps_per_s": round(rounds * steps / learn_s.sum()),
             "training_vs_raw": round(float(np.median(raw_s / learn_s)), 3),

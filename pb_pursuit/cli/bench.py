@@ -23,7 +23,7 @@ from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail,
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.common.assets import find_shared
 from pb_pursuit.common.checks import MAX_BENCH_STEPS, MAX_CHASERS, MAX_EPISODES, MAX_REPEATS, check_count
-from pb_pursuit.common.vocabulary import PHYSICS
+from pb_pursuit.common.vocabulary import PHYSICS, UPDATE_PRECISIONS
 
 FLOOR_ENV = "PB_PURSUIT_FLOOR"
 CHUNK = 250  # control steps per timed chunk of the Simulator / game comparison (about 0.1 s each)
@@ -205,17 +205,20 @@ def register(sub) -> None:
                                                                 "with the paper recipe's network, and ONNX latency")
     parser.add_argument("--rounds", type=int, default=4, help="--training: rounds of a raw and a learning "
                                                              "rollout, measured in alternation")
+    parser.add_argument("--precision", default=None, choices=UPDATE_PRECISIONS,
+                        help="--training: the update's precision (the recipe's ppo.update_precision; default: the "
+                             "paper recipe's)")
     parser.add_argument("--tags", action="store_true", help="instead: AprilTag detection time per 960 x 720 frame "
                                                             "of the Tello-like camera, at 1, 2 and 3 m")
     add_json_option(parser, "the figures")
     parser.set_defaults(func=run)
 
 
-def run_training_bench(rounds: int = 4, rollout: int = 2048) -> dict:
+def run_training_bench(rounds: int = 4, rollout: int = 2048, precision: str | None = None) -> dict:
     """The paper recipe's runner training rate against its raw env rate, in ``rounds`` alternating rounds of
-    ``rollout`` agent steps each (shorter than the recipe's, to keep the measurement short), and the
-    onnxruntime latency of one observation: a paper-network export and, where shared/ has them, the authors'
-    released runner."""
+    ``rollout`` agent steps each (shorter than the recipe's, to keep the measurement short), its update in
+    ``precision`` (default: the recipe's), and the onnxruntime latency of one observation: a paper-network
+    export and, where shared/ has them, the authors' released runner."""
     import tempfile
 
     import gymnasium
@@ -229,6 +232,8 @@ def run_training_bench(rounds: int = 4, rollout: int = 2048) -> dict:
 
     check_count("rounds", rounds, minimum=1, maximum=MAX_REPEATS)
     recipe = throughput.smaller_rollouts(load_recipe("paper"), rollout)
+    if precision is not None:
+        recipe = dataclasses.replace(recipe, ppo=dataclasses.replace(recipe.ppo, update_precision=precision))
     result = throughput.training_throughput(recipe, "runner", rounds)
     venv = DummyVecEnv([lambda: gymnasium.make("pb_pursuit/Runner-v0", velocities=True)])
     try:
@@ -252,12 +257,12 @@ def _run_training(args) -> int:
     with progress("raw env and PPO learning in alternation, then ONNX latency", 1) as advance:
         try:
             check_outputs(args)
-            result = run_training_bench(args.rounds)
+            result = run_training_bench(args.rounds, precision=args.precision)
             advance()
         except (FileNotFoundError, ValueError) as exc:
             return fail(exc)
     console.print(results_table(f"runner training, paper network {result['net_arch']}, {result['n_envs']} "
-                                f"sub-process envs", [
+                                f"sub-process envs, update in {result['update_precision']}", [
         {"what": "raw vectorised env (random actions)", "steps/s or ms": result["raw_env_steps_per_s"],
          "ratio": 1.0, "target": ""},
         {"what": "PPO learning in the same env", "steps/s or ms": result["training_steps_per_s"],

@@ -35,4 +35,5 @@ def observation_width(role: str, n_chasers: int, velocities: bool, history: int)
     """The game's observation width for ``role``: ``history`` frames of `frame_width`."""
     return history * frame_width(role, n_chasers, velocities)
 
+UPDATE_PRECISIONS = ("float32", "bfloat16")  # a PPO update's matrix products (bfloat16: torch's CPU autocast)
 BACKENDS = ("local", "ray")  # where independent work runs: this machine's processes, or a Ray cluster

@@ -41,6 +41,33 @@ def test_the_update_gets_every_core_and_the_rollout_one_thread():
         torch.set_num_threads(before)
 
 
+@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+def test_the_update_runs_in_the_recipe_s_precision_and_everything_else_in_float32(precision):
+    venv = DummyVecEnv([lambda: gymnasium.make("CartPole-v1")])
+    settings = PPOSettings(n_envs=1, n_steps=64, batch_size=32, n_epochs=2, net_arch=(16, 16),
+                           update_precision=precision)
+    model = ppo.build_model(settings, venv, seed=0)
+    seen = []  # (in the update?, the first layer's output dtype)
+    in_update = [False]
+    model.policy.mlp_extractor.policy_net[0].register_forward_hook(
+        lambda module, args, out: seen.append((in_update[0], out.dtype)))
+    train = model.train
+
+    def spied():
+        in_update[0] = True
+        train()
+        in_update[0] = False
+
+    model.train = spied
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    model.learn(128)
+    assert {dtype for updating, dtype in seen if not updating} == {torch.float32}  # the rollouts' forward passes
+    assert {dtype for updating, dtype in seen if updating} == {getattr(torch, precision)}
+    after = list(model.policy.parameters())
+    assert all(p.dtype == torch.float32 for p in after)
+    assert any(not torch.equal(a, b) for a, b in zip(after, before))  # it learned
+
+
 def test_a_clone_of_the_pid_chaser_flies_like_it():
     from stable_baselines3.common.vec_env import VecNormalize
 
