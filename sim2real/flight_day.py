@@ -301,6 +301,10 @@ class FlightDay:
                         arrived, {})
             ticker.wait()
 
+    def _geofence(self) -> np.ndarray:
+        """[[x, y, z] lowest, [x, y, z] highest] of the room less ``geofence_margin`` [m]."""
+        return self.game.arena.bounds() + np.array([[1.0], [-1.0]]) * self.config.geofence_margin
+
     def _clear_of_box(self, pos, box_centre) -> np.ndarray:
         """Where each drone can climb without touching the box: a drone closer than ``BOX_CLEARANCE`` to the box's
         footprint and below its top (one that flew into the box, or fell under it) moves straight out from the
@@ -317,7 +321,7 @@ class FlightDay:
         clear[near, :2] = box_centre[:2] + away[near] * (np.linalg.norm(half[:2]) + BOX_CLEARANCE)
         under = near & (pos[:, 2] < bottom)
         clear[under, 2] = bottom - BOX_CLEARANCE
-        lo, hi = self.game.arena.bounds() + np.array([[1.0], [-1.0]]) * self.config.geofence_margin
+        lo, hi = self._geofence()
         return np.clip(clear, lo, hi)
 
     def _fly_layered(self, targets, box_centre, writer, tolerance: float | None = None,
@@ -391,7 +395,7 @@ class FlightDay:
         self.chasers.reset()
         ticker = _Ticker(self.config.rate_hz)
         lost_since, closest = {}, math.inf
-        lo, hi = self.game.arena.bounds() + np.array([[1.0], [-1.0]]) * self.config.geofence_margin
+        lo, hi = self._geofence()
         speeds = self.game.speed_limits
         for step in range(1, self.game.max_steps + 1):
             pos, vel, yaws, seen, measured_target, arrived = self._measure()
