@@ -240,7 +240,7 @@ def _load(settings, path: Path, venv):
         custom["policy_class"] = SegmentedLstmPolicy  # a checkpoint saved with sb3-contrib's own class too
         return RecurrentPPO.load(path, env=venv, device=settings.device, custom_objects=custom)
     model = ppo.AutocastPPO.load(path, env=venv, device=settings.device, custom_objects=custom)
-    model.update_precision = settings.update_precision
+    ppo.set_update_precision(model, settings)
     return model
 
 

@@ -6,6 +6,9 @@ sb3-contrib's RecurrentPPO with an LSTM (CPC-TP's policy, `training.recurrent`) 
 """
 from __future__ import annotations
 
+import functools
+import time
+
 import numpy as np
 import torch
 from stable_baselines3 import PPO
@@ -36,6 +39,46 @@ def use_threads(settings: PPOSettings) -> None:
     are batches of a few observations, and with the env processes busy on every core, torch's worker threads
     spin against them (docs/training.md, Throughput, has the measurement)."""
     torch.set_num_threads(settings.torch_threads)
+
+
+@functools.cache
+def bfloat16_speedup() -> float:
+    """How many times faster this CPU multiplies matrices of the paper network's size (1,024 x 512 by 512 x
+    512) in bfloat16 than in float32, on torch's present threads: the best of three products each, after one of
+    each to warm up. Above 1 where the CPU has bfloat16 instructions (AVX512-BF16 or AMX on x86); where it has
+    none, torch emulates them and bfloat16 is many times slower. Measured once per process."""
+    a, b = torch.randn(1024, 512), torch.randn(512, 512)
+
+    def best(dtype) -> float:
+        x, y = a.to(dtype), b.to(dtype)
+        times = []
+        for _ in range(4):
+            start = time.perf_counter()
+            torch.mm(x, y)
+            times.append(time.perf_counter() - start)
+        return min(times[1:])
+
+    return best(torch.float32) / best(torch.bfloat16)
+
+
+def check_update_precision(settings: PPOSettings, at: str = "ppo") -> None:
+    """ValueError if ``settings`` ask for a bfloat16 update on a CPU that would emulate it (`bfloat16_speedup`
+    below 1): the update would run many times slower than in float32, not faster. Checked on the machine
+    that trains, before a run starts or resumes, since a recipe is valid anywhere."""
+    if settings.update_precision != "bfloat16":
+        return
+    speedup = bfloat16_speedup()
+    if speedup < 1.0:
+        raise ValueError(f"{at}.update_precision: bfloat16 needs a CPU with bfloat16 matrix instructions "
+                         f"(AVX512-BF16 or AMX); this one emulates them (a 1024 x 512 x 512 product "
+                         f"{1 / speedup:.0f}x slower than in float32), so use float32 here (a resumed run: "
+                         f"--amend {at}.update_precision=float32)")
+
+
+def set_update_precision(model, settings: PPOSettings) -> None:
+    """Give an `AutocastPPO` the recipe's update precision, checked on this machine (`check_update_precision`)."""
+    check_update_precision(settings)
+    model.update_precision = settings.update_precision
 
 
 class AutocastPPO(PPO):
@@ -103,7 +146,7 @@ def build_model(settings: PPOSettings, venv, seed: int, tensorboard_log: str | N
                              enable_critic_lstm=True)
         return RecurrentPPO(SegmentedLstmPolicy, venv, policy_kwargs=policy_kwargs, **common)
     model = AutocastPPO("MlpPolicy", venv, policy_kwargs=policy_kwargs, **common)
-    model.update_precision = settings.update_precision
+    set_update_precision(model, settings)
     return model
 
 

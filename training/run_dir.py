@@ -9,7 +9,8 @@
     RUN/report.md, *.png      the run's report (`pb_pursuit.training.report`)
 
 A run keeps the recipe it started with, but for when its phases end: `RunDirectory.amend` changes the sections
-``phase``, ``phase_runner`` and ``phase_chaser`` for the phases not yet finished (the manifest's ``amendments``
+``phase``, ``phase_runner`` and ``phase_chaser``, where phases are scored and the update's precision for the
+phases not yet finished (the manifest's ``amendments``
 say what changed, from which phase, and what it replaced), so that a long run whose stop rule proves too eager
 or too patient goes on without training its finished phases again.
 
@@ -32,7 +33,9 @@ from pb_pursuit.training.recipe import TEAM_PHASES, Recipe, from_dict
 MANIFEST = "manifest.json"
 FORMAT = 1
 AMENDABLE = ("phase",) + TEAM_PHASES  # when phases end and what they hand on; not what they learn
-AMENDABLE_KEYS = ("schedule.eval_scenario",)  # where phases are scored: what they hand on, when the run stops
+# where phases are scored (what they hand on, when the run stops), and the update's arithmetic, which a run moved
+# to a machine without bfloat16 instructions must change (`pb_pursuit.training.ppo.check_update_precision`)
+AMENDABLE_KEYS = ("schedule.eval_scenario", "ppo.update_precision", "ppo_chaser.update_precision")
 
 
 def commit() -> str:

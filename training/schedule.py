@@ -31,6 +31,7 @@ import signal
 from pathlib import Path
 
 from pb_pursuit.common.atomic_write import atomic_path
+from pb_pursuit.common.vocabulary import ROLES
 from pb_pursuit.eval.evaluate import evaluate
 from pb_pursuit.policies.files import save_sb3
 from pb_pursuit.training import ppo, team_envs
@@ -84,6 +85,9 @@ def train(config=None, out=None, resume=None, progress=None, workers: int | None
 def train_recipe(recipe: Recipe, out, resume: bool = False, progress=None, workers: int | None = None,
                  cold_start_from=None):
     """`train` for a checked `Recipe`: a new run in ``out``, or (``resume``) the continuation of the run there."""
+    for team in ROLES:  # before anything is written: a bfloat16 update this machine would emulate is refused
+        overridden = team == "chaser" and "update_precision" in dict(recipe.ppo_chaser)
+        ppo.check_update_precision(recipe.ppo_for(team), "ppo_chaser" if overridden else "ppo")
     if resume:
         run = RunDirectory.open(out)
     else:

@@ -23,7 +23,9 @@ def register(sub) -> None:
                                                                  "settings and seed) instead of training one")
     parser.add_argument("--amend", metavar="SECTION.KEY=VALUE", action="append", default=[],
                         help="with --resume: change when the remaining phases end, e.g. phase_runner.window=3000 "
-                             "(sections phase, phase_runner, phase_chaser; recorded in the manifest)")
+                             "(sections phase, phase_runner, phase_chaser), where they are scored "
+                             "(schedule.eval_scenario) or the update's precision (ppo.update_precision, "
+                             "ppo_chaser.update_precision); recorded in the manifest")
     parser.add_argument("--workers", type=int, help="processes for the evaluations (default: every core); for a "
                                                     "sweep, the runs trained side by side (default 1)")
     parser.add_argument("--backend", default="local", choices=("local", "ray"), help="a sweep's runs on this "

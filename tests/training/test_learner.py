@@ -42,7 +42,8 @@ def test_the_update_gets_every_core_and_the_rollout_one_thread():
 
 
 @pytest.mark.parametrize("precision", ["float32", "bfloat16"])
-def test_the_update_runs_in_the_recipe_s_precision_and_everything_else_in_float32(precision):
+def test_the_update_runs_in_the_recipe_s_precision_and_everything_else_in_float32(precision, monkeypatch):
+    monkeypatch.setattr(ppo, "bfloat16_speedup", lambda: 2.5)  # as on a CPU with bfloat16 instructions
     venv = DummyVecEnv([lambda: gymnasium.make("CartPole-v1")])
     settings = PPOSettings(n_envs=1, n_steps=64, batch_size=32, n_epochs=2, net_arch=(16, 16),
                            update_precision=precision)

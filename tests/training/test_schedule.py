@@ -15,7 +15,7 @@ import pytest
 from pb_pursuit.cli import main
 from pb_pursuit.eval import evaluate
 from pb_pursuit.policies import load
-from pb_pursuit.training import schedule
+from pb_pursuit.training import ppo, schedule
 from pb_pursuit.training.recipe import load_recipe
 from pb_pursuit.training.report import FIGURES, write_report
 from pb_pursuit.training.run_dir import RunDirectory, load_episodes
@@ -290,6 +290,26 @@ def test_an_amended_run_ends_its_remaining_phases_by_the_new_rule(smoke_run, tmp
         train(resume=root, amend={"phase.window": 3})
     with pytest.raises(ValueError, match="goes with a resumed run"):
         train("smoke", out=tmp_path / "new", amend={"phase.window": 3})
+
+
+def test_a_bfloat16_update_this_cpu_would_emulate_is_refused_before_anything_is_written(tmp_path, monkeypatch):
+    monkeypatch.setattr(ppo, "bfloat16_speedup", lambda: 1 / 30)  # a CPU without bfloat16 instructions
+    for section in ("ppo", "ppo_chaser"):
+        recipe = tmp_path / f"{section}.yaml"
+        recipe.write_text(f"name: bf16\nextends: smoke\n{section}: {{update_precision: bfloat16}}\n")
+        with pytest.raises(ValueError, match=rf"^{section}.update_precision: bfloat16 needs a CPU with bfloat16 "
+                                             r"matrix instructions .* 30x slower than in float32"):
+            train(recipe, out=tmp_path / section)
+        assert not (tmp_path / section).exists()
+    # a run begun in bfloat16 on another machine resumes here once amended to float32
+    root = tmp_path / "moved"
+    RunDirectory.create(root, load_recipe(tmp_path / "ppo.yaml"), environment={})
+    with pytest.raises(ValueError, match=r"--amend ppo.update_precision=float32\)$"):
+        train(resume=root)
+    RunDirectory.open(root).amend({"ppo.update_precision": "float32"})
+    ppo.check_update_precision(RunDirectory.open(root).recipe.ppo)  # no longer refused
+    monkeypatch.setattr(ppo, "bfloat16_speedup", lambda: 2.5)  # a CPU with them
+    ppo.check_update_precision(load_recipe(tmp_path / "ppo.yaml").ppo)
 
 
 def test_a_kept_policy_is_scored_again_when_the_validation_scenario_was_amended(smoke_run, tmp_path):
