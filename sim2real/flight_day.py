@@ -170,6 +170,19 @@ class FlightDay:
         self.homes = config.homes
         self.log_dir = Path(config.log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
+        self._prime()
+
+    def _prime(self) -> None:
+        """One tick's computation on a start of the scenario, before any drone flies, its answers dropped: a
+        process's first call of each compiled kernel loads it from numba's cache (the referee's took about
+        0.2 s), which on the first tick of the day would leave the drones on their last sticks that long."""
+        spawn = self.geometry.spawn(np.random.default_rng(0), self.game)
+        pos, still = np.vstack([spawn.runner, spawn.chasers]), np.zeros((3, 3))
+        referee = Referee(self.game)
+        referee.start(pos[0], spawn.target)
+        referee.judge([], pos, 1)
+        self.runner.prime(["runner"], spawn.target, pos, still, np.zeros(3))
+        self.chasers.prime(list(self.config.roles[1:]), spawn.target, pos, still, np.zeros(3))
 
     # ------------------------------------------------------------------ the day
     def run(self, episodes: int, seed: int = 0) -> dict:

@@ -10,6 +10,7 @@ own generator, so that several pilots can share one policy object and still be s
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 
@@ -93,14 +94,32 @@ class Pilot:
         Loop latency)."""
         if not self._last_rows:
             return
+        with self._random_stream_kept():
+            if self._state is not None:
+                self.policy.step(self.last_observations, self._state[:, :, self._last_rows].copy())
+            else:
+                self.policy.act(self.last_observations)
+
+    def prime(self, agents, target, pos, vel, yaws) -> None:
+        """`actions_at` once, and then forgotten: the history and any recurrent state start afresh, the random
+        stream is where it was and nothing is left for `warm`. A flight loop calls this before its first
+        episode: a process's first call of the observation kernel loads it from numba's cache, and a policy's
+        first inference sets itself up, which would otherwise stretch the first tick of the day."""
+        with self._random_stream_kept():
+            self.actions_at(agents, target, pos, vel, yaws)
+        self.reset()
+        self.last_observations, self._last_rows = np.empty((0, 0)), []
+
+    @contextlib.contextmanager
+    def _random_stream_kept(self):
+        """The policy's random stream (if it has one) as it was before the block."""
         rng = getattr(self.policy, "rng", None)
         kept = None if rng is None else rng.bit_generator.state
-        if self._state is not None:
-            self.policy.step(self.last_observations, self._state[:, :, self._last_rows].copy())
-        else:
-            self.policy.act(self.last_observations)
-        if rng is not None:
-            rng.bit_generator.state = kept
+        try:
+            yield
+        finally:
+            if rng is not None:
+                rng.bit_generator.state = kept
 
     def actions_at(self, agents, target, pos, vel, yaws) -> dict:
         """{agent: action} for ``agents`` from a state measured outside the simulator (motion capture on flight

@@ -72,3 +72,39 @@ def test_warming_a_pilot_runs_its_policy_but_changes_nothing_it_flies_by():
         assert not np.array_equal(first[0]["chaser_0"], second[0]["chaser_0"])
     finally:
         env.close()
+
+
+class NoisyRecorder(Recorder):
+    """A `Recorder` whose actions are drawn from its random stream."""
+
+    def __init__(self):
+        super().__init__()
+        self.rng = np.random.default_rng(5)
+
+    def act(self, obs):
+        super().act(obs)
+        return self.rng.uniform(-1, 1, (len(obs), 4)).astype(np.float32)
+
+
+def test_a_primed_pilot_flies_as_one_that_was_not():
+    from pb_pursuit.envs.pilots import Pilot
+
+    env = pursuit_evasion_v0.parallel_env(n_chasers=2)
+    try:
+        env.reset(seed=1)
+        primed, fresh = (Pilot(NoisyRecorder(), env, "chaser") for _ in range(2))
+        far = np.array([[2.0, 2.0, 2.5], [-2.0, -2.0, 0.5], [1.0, -1.0, 1.0]])
+        primed.prime(["chaser_0", "chaser_1"], np.zeros(3), far, np.ones((3, 3)), np.full(3, 0.7))
+        assert len(primed.policy.seen) == 1 and primed.last_observations.size == 0
+        primed.warm()  # nothing left to warm: the primed observation is forgotten
+        assert len(primed.policy.seen) == 1
+        agents = ["chaser_0", "chaser_1"]
+        for _ in range(3):
+            a, b = primed.actions(agents), fresh.actions(agents)
+            for agent in agents:
+                np.testing.assert_array_equal(a[agent], b[agent])  # the same random stream
+            env.step({agent: np.array([0.3, 0.0, 0.0, 0.0], dtype=np.float32) for agent in env.agents})
+        for seen, want in zip(primed.policy.seen[1:], fresh.policy.seen):  # a fresh history: no trace of `far`
+            np.testing.assert_array_equal(seen, want)
+    finally:
+        env.close()
