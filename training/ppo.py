@@ -71,8 +71,8 @@ def check_update_precision(settings: PPOSettings, at: str = "ppo") -> None:
     if speedup < 1.0:
         raise ValueError(f"{at}.update_precision: bfloat16 needs a CPU with bfloat16 matrix instructions "
                          f"(AVX512-BF16 or AMX); this one emulates them (a 1024 x 512 x 512 product "
-                         f"{1 / speedup:.0f}x slower than in float32), so use float32 here (a resumed run: "
-                         f"--amend {at}.update_precision=float32)")
+                         f"{1 / speedup:.0f}x slower than in float32), so use float32 here (a run begun elsewhere: "
+                         f"pb-pursuit train --resume RUN --amend {at}.update_precision=float32)")
 
 
 def set_update_precision(model, settings: PPOSettings) -> None:

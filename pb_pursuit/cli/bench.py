@@ -234,6 +234,7 @@ def run_training_bench(rounds: int = 4, rollout: int = 2048, precision: str | No
     recipe = throughput.smaller_rollouts(load_recipe("paper"), rollout)
     if precision is not None:
         recipe = dataclasses.replace(recipe, ppo=dataclasses.replace(recipe.ppo, update_precision=precision))
+    ppo.check_update_precision(recipe.ppo)  # before any env process starts
     result = throughput.training_throughput(recipe, "runner", rounds)
     venv = DummyVecEnv([lambda: gymnasium.make("pb_pursuit/Runner-v0", velocities=True)])
     try:
