@@ -8,11 +8,11 @@
     RUN/tensorboard/          SB3's TensorBoard logs
     RUN/report.md, *.png      the run's report (`pb_pursuit.training.report`)
 
-A run keeps the recipe it started with, but for when its phases end: `RunDirectory.amend` changes the sections
-``phase``, ``phase_runner`` and ``phase_chaser``, where phases are scored and the update's precision for the
-phases not yet finished (the manifest's ``amendments``
-say what changed, from which phase, and what it replaced), so that a long run whose stop rule proves too eager
-or too patient goes on without training its finished phases again.
+A run keeps the recipe it started with, but for when its phases end, where they are scored and the update's
+arithmetic: `RunDirectory.amend` changes the sections ``phase``, ``phase_runner`` and ``phase_chaser`` and the
+keys of `AMENDABLE_KEYS` for the phases not yet finished (the manifest's ``amendments`` say what changed, from
+which phase, and what it replaced), so that a long run whose stop rule proves too eager or too patient, or
+which moves to another machine, goes on without training its finished phases again.
 
 Every file is written under a temporary name and renamed, and a phase counts as finished only once the
 manifest lists it, which is written last: a kill between any two writes leaves either the old state or the
