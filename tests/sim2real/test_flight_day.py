@@ -250,3 +250,19 @@ def test_the_loop_warms_its_policies_just_before_the_next_frame_is_due():
         time.sleep(max(0.0, 0.03 - (time.perf_counter() - arrived)))
     assert min(waits) >= ticker.period - WARM_LEAD_S  # never long before the frame (sleep does not end early)
     assert 0.02 < ticker.spacing < 0.03  # following the frames' 30 ms
+
+
+def test_the_flight_day_runs_its_compiled_kernels_once_before_anything_flies(config_file):
+    """In a fresh process no kernel has run; once the flight day is made (no drone connected yet), the referee's
+    and the observations' have, so the first tick in the air does not wait for them to load."""
+    script = f"""
+from pb_pursuit.game import observations, referee
+from pb_pursuit.sim2real.flight_day import FlightDay, load_flight_day
+kernels = (referee._charge_too_close, observations._write_frames)
+print([bool(k.signatures) for k in kernels])
+FlightDay(load_flight_day({str(config_file)!r}), "apf", "pid", links={{}}, mocap=None)
+print([bool(k.signatures) for k in kernels])
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split("\n")[:2] == ["[False, False]", "[True, True]"]
