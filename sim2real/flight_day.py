@@ -2,9 +2,9 @@
 
     pb-pursuit fly --config sim2real/configs/flightday.yaml --runner released --chasers released --episodes 5
 
-Before the first episode, one tick's computation runs on the ground, its answers dropped (`FlightDay._prime`),
-so that the first tick in the air does not wait for compiled kernels to load. Each episode: preflight (every
-drone answers, battery at least ``min_battery`` %, every rigid body tracked),
+When the flight day is made, before any drone takes off, one tick's computation runs and its answers are
+dropped (`FlightDay._prime`), so that the first tick in the air does not wait for compiled kernels to load.
+Each episode: preflight (every drone answers, battery at least ``min_battery`` %, every rigid body tracked),
 takeoff, fly to the start poses of the flight-geometry scenario (the paper's chasers mirrored about the
 runner-target line at the episode's angle), then run the policies at ``rate_hz`` on the mocap poses and
 headings (velocities estimated from mocap), judged by the simulator's referee with its distance rule (capture
