@@ -15,10 +15,15 @@ down is left where it lies) and lands.
 
 Safety, whatever goes wrong: a body the mocap has lost (older than its ``stale_s``) hovers its drone until it
 is seen again, and one lost for longer than ``lost_abort_s`` ends the episode; a drone whose state stops coming for
-``silent_s`` ends it; a policy that returns NaN or inf ends it (nothing is sent from it); Ctrl-C or SIGTERM
-ends the flight day; `emergency` (the command line's emergency key) stops every motor at once and ends the
-day. Ending means: every drone is sent hover, then land; the episode's row says why
-(``aborted``), each drone's landing is confirmed or reported, and the logs are complete.
+``silent_s`` ends it (and one whose state has not come for that long never takes off); a policy that returns
+NaN or inf ends it (nothing is sent from it); Ctrl-C or SIGTERM ends the flight day, and so does any other
+error (after the landing, the error goes on up); `emergency` (the command line's emergency key) stops every
+motor at once and ends the day, and no drone takes off after it. Ending means: every drone is sent hover, then
+land; the episode's row says why (``aborted``), each drone's landing is confirmed or reported, and the logs
+are complete. A drone whose landing is not confirmed ends the day: the operator lands it by hand before
+anything flies again. While every drone is sent a takeoff or a landing, Ctrl-C and SIGTERM are held until each
+has answered (or given up), then acted on: a second Ctrl-C never cuts a landing short, and a drone whose
+takeoff was under way when the first came is landed with the others.
 
 Logs (``log_dir``): one CSV per episode, a row per tick (time; each drone's position, yaw and the sticks sent,
 and while the policies fly the observation each was shown and the action it returned; the loop latency from
@@ -34,6 +39,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import inspect
 import json
 import logging
 import math
@@ -46,13 +52,14 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from pb_pursuit.common.checks import check_count, check_keys, check_positive
+from pb_pursuit.common.checks import check_choice, check_count, check_keys, check_positive
 from pb_pursuit.common.yaml_files import read_yaml
 from pb_pursuit.envs.pilots import Pilot, resolve_policy
 from pb_pursuit.eval.results import start_positions, summarise
 from pb_pursuit.eval.specs import policy_spec
 from pb_pursuit.game import FLIGHT_ARENA, FlightGeometry, GameConfig, Referee
-from pb_pursuit.sim2real.tello_link import TelloError
+from pb_pursuit.sim2real.mocap import SYSTEMS, UP_AXES
+from pb_pursuit.sim2real.tello_link import TelloError, TelloLink
 
 log = logging.getLogger(__name__)
 ROLES_IN_ORDER = ("runner", "chaser_0", "chaser_1")
@@ -62,6 +69,8 @@ LAYER_SPACING = 0.5  # m between the layers: drone k crosses the room at HOME_HE
 BOX_CLEARANCE = 0.4  # m: the layers pass this far above the target box, and a drone climbs this far beside it
 DOWN_HEIGHT = 0.2  # m: a drone lower than this after an episode has come down (a capture is a collision)
 SETTLE_S = 1.0  # s: every drone hovers this long after an episode before it flies home
+MOCAP_KEYS = ("system", "params", "up_axis", "stale_s")
+LINK_KEYS = tuple(name for name in inspect.signature(TelloLink).parameters if name != "ip")
 WARM_LEAD_S = 0.0015  # s: how long before a frame is due the policies are run once to have their weights in cache
 
 
@@ -96,12 +105,33 @@ class FlightDayConfig:
         if [role for role, _ in self.drones] != list(ROLES_IN_ORDER):
             raise ValueError(f"drones must name {list(ROLES_IN_ORDER)} in that order (the flights' runner and two "
                              f"chasers), got {[r for r, _ in self.drones]}")
+        self._check_homes()
+        names = [self.body(role) for role in self.roles] + ([self.target_body] if self.target_body else [])
+        if len(set(names)) != len(names):
+            raise ValueError(f"every drone and the target need a mocap body of their own, got {names}")
+        check_keys("mocap", dict(self.mocap), MOCAP_KEYS)
+        mocap = dict(self.mocap)
+        check_choice("mocap.system", mocap.get("system", "vrpn"), SYSTEMS)
+        check_choice("mocap.up_axis", mocap.get("up_axis", "y"), UP_AXES)
+        check_keys("link", dict(self.link), LINK_KEYS)
         check_positive("rate_hz", self.rate_hz)
         check_count("min_battery [%]", self.min_battery, maximum=100)
         for name in ("max_episode_s", "start_tolerance", "start_timeout_s", "approach_speed",
                      "lost_abort_s", "silent_s", "geofence_margin"):
             check_positive(name, getattr(self, name))
         FlightGeometry(angle=self.angle, point=self.point)  # checks both
+
+    def _check_homes(self) -> None:
+        """Homes: none, or one (x, y) inside the flight room for every drone."""
+        if not self.homes:
+            return
+        if len(self.homes) != len(self.drones) or any(len(home) != 2 for home in self.homes):
+            raise ValueError(f"home must be given as [x, y] for every drone or for none, got {list(self.homes)}")
+        (x0, y0, _), (x1, y1, _) = FLIGHT_ARENA.bounds()
+        for role, (x, y) in zip(self.roles, self.homes):
+            if not (math.isfinite(x) and math.isfinite(y) and x0 < x < x1 and y0 < y < y1):
+                raise ValueError(f"{role}'s home {[x, y]} must lie inside the flight room, x in ({x0}, {x1}) and "
+                                 f"y in ({y0}, {y1}) m")
 
     @property
     def roles(self) -> list[str]:
@@ -122,7 +152,11 @@ def load_flight_day(path) -> FlightDayConfig:
         values = dict(data)
         values["drones"] = tuple((role, str(d["ip"])) for role, d in drones.items())
         values["bodies"] = tuple((role, str(d.get("body", role))) for role, d in drones.items())
-        values["homes"] = tuple(tuple(float(c) for c in d["home"]) for d in drones.values() if "home" in d)
+        homeless = [role for role, d in drones.items() if "home" not in d]
+        if homeless and len(homeless) < len(drones):
+            raise ValueError(f"home must be given for every drone or for none; {homeless} have none")
+        values["homes"] = tuple(tuple(float(c) for c in _sequence(f"{role}'s home", d["home"]))
+                                for role, d in drones.items() if "home" in d)
         mocap = dict(_mapping("mocap", data.get("mocap")))
         mocap["params"] = tuple(sorted(_mapping("mocap.params", mocap.get("params")).items()))
         values["mocap"] = tuple(sorted(mocap.items()))
@@ -130,6 +164,12 @@ def load_flight_day(path) -> FlightDayConfig:
         return FlightDayConfig(**values)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"flight-day file {path}: {exc}") from None
+
+
+def _sequence(name: str, value) -> list:
+    if not isinstance(value, list):
+        raise ValueError(f"{name} must be a list [x, y] [m], got {value!r}")
+    return value
 
 
 def _mapping(name: str, value) -> dict:
@@ -169,6 +209,7 @@ class FlightDay:
         self.twin = None  # the TelloTwin flown, when `open_flight_day` was asked for one
         self.latencies_ms: list[float] = []  # every tick's loop latency this flight day
         self.emergency_reason: str | None = None  # set by `emergency`: the flight day stops
+        self.interrupted = False  # a Ctrl-C or SIGTERM came while it was held (`_signals_held`)
         self.homes = config.homes
         self.log_dir = Path(config.log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -190,6 +231,7 @@ class FlightDay:
     def run(self, episodes: int, seed: int = 0) -> dict:
         """Fly ``episodes`` episodes (episode e seeded with seed + e); returns the summary (module docstring)."""
         check_count("episodes", episodes, minimum=1)
+        self.interrupted = False
         rows = []
         stamp = time.strftime("%Y%m%d-%H%M%S")
         # Ctrl-C and SIGTERM must land the drones, even where SIGINT was inherited ignored (a background job)
@@ -199,7 +241,13 @@ class FlightDay:
             for e in range(episodes):
                 if self.emergency_reason is not None:
                     break
-                self.episode(seed + e, self.log_dir / f"{stamp}-episode{e:03d}.csv", rows)
+                row = self.episode(seed + e, self.log_dir / f"{stamp}-episode{e:03d}.csv", rows)
+                if self.interrupted:
+                    raise KeyboardInterrupt("a signal came while the drones were landing")
+                if not row["landed"]:
+                    log.critical("a landing was not confirmed: the flight day ends here; land the drone by hand "
+                                 "and check it before flying again")
+                    break
         except KeyboardInterrupt:
             log.warning("flight day interrupted: every drone sent to land, %d episode(s) logged", len(rows))
             raise
@@ -245,6 +293,8 @@ class FlightDay:
             try:
                 self._preflight()
                 self._together("takeoff")
+                if self.interrupted:  # held while the takeoffs were answered
+                    raise KeyboardInterrupt("a signal came during the takeoff")
                 self._fly_layered(starts, spawn.target, writer)
                 row.update(self._play(spawn.target, writer))
                 self._go_home(spawn.target, writer)
@@ -257,12 +307,31 @@ class FlightDay:
                 row["landed"] = self._land_all()
                 writer.close()
                 raise
+            except Exception as exc:  # a fault of the code or the machine: land, then let it go on up
+                row["reason"] = f"error: {type(exc).__name__}: {exc}"
+                log.exception("episode %d failed: hovering and landing every drone", seed)
+                row["landed"] = self._land_all()
+                writer.close()
+                raise
             row["landed"] = self._land_all()
             writer.close()
         return row
 
     def _preflight(self) -> None:
+        """FlightAbort, and nothing takes off, unless no emergency was called, every drone reports its battery
+        at ``min_battery`` or more and its state comes (within ``silent_s``: without it, a drone that stops
+        answering in the air could not be told apart from one that flies on), and the mocap tracks every
+        drone."""
+        if self.emergency_reason is not None:
+            raise FlightAbort(self.emergency_reason)
+        deadline = time.monotonic() + self.config.silent_s
         for role, link in self.links.items():
+            while not time.monotonic() - link.state.get("received", -math.inf) <= self.config.silent_s:
+                if time.monotonic() > deadline:
+                    raise FlightAbort(f"preflight: no state from {role} in the last {self.config.silent_s} s (it "
+                                      f"is sent to state_port {link.state_port} of this machine: a firewall, or "
+                                      f"another port configured?)")
+                time.sleep(0.05)
             try:
                 battery = int(link.query("battery?"))
             except (TelloError, ValueError) as exc:
@@ -469,7 +538,7 @@ class FlightDay:
         for role, link in self.links.items():
             try:
                 link.emergency()
-            except OSError as exc:
+            except (OSError, RuntimeError) as exc:  # RuntimeError: the link was closed already
                 log.error("emergency to %s failed: %s", role, exc)
         log.critical("EMERGENCY (%s): motors stopped on every drone", reason)
 
@@ -490,7 +559,12 @@ class FlightDay:
                 raise FlightAbort(f"{role} stopped answering (no state for {now - received:.1f} s)")
 
     def _land_all(self) -> bool:
-        """Hover everyone, then land everyone; True when every drone confirmed its landing."""
+        """Hover everyone, then land everyone, signals held (`_signals_held`); True when every drone confirmed
+        its landing."""
+        with self._signals_held():
+            return self._hover_then_land()
+
+    def _hover_then_land(self) -> bool:
         for link in self.links.values():
             try:
                 link.send_velocity(0.0, 0.0, 0.0, 0.0)
@@ -508,26 +582,48 @@ class FlightDay:
         return not failures
 
     def _together(self, command: str, only_flying: bool = False) -> dict:
-        """``takeoff`` or ``land`` on every drone at once (each waits for its own "ok"); {role: error} of those
-        that failed. A failed takeoff raises the first error, after the others have answered."""
+        """``takeoff`` or ``land`` on every drone at once (each waits for its own "ok"), signals held until all
+        have answered; {role: error} of those that failed. A failed takeoff raises the first error, after the
+        others have answered."""
         failures = {}
 
         def one(role, link):
             try:
                 getattr(link, command)()
-            except (TelloError, OSError) as exc:
+            except (OSError, RuntimeError) as exc:  # TelloError, or RuntimeError: the link was closed
                 failures[role] = exc
 
         threads = [threading.Thread(target=one, args=item, daemon=True) for item in self.links.items()
                    if not only_flying or item[1].flying]
-        for thread in threads:
-            thread.start()
-        for thread in threads:
-            thread.join()
+        with self._signals_held():
+            for thread in threads:
+                thread.start()
+            for thread in threads:
+                thread.join()
         if command == "takeoff" and failures:
             role, exc = next(iter(failures.items()))
             raise FlightAbort(f"{role} did not take off ({exc})")
         return failures
+
+    @contextlib.contextmanager
+    def _signals_held(self):
+        """SIGINT and SIGTERM noted (``interrupted``) instead of raised while every drone is sent a command it must
+        finish (in the main thread; elsewhere no signal arrives): a KeyboardInterrupt in the middle would leave
+        a landing cut short, or a drone whose takeoff was under way unlanded. The caller acts on it after."""
+        if not _main_thread():
+            yield
+            return
+
+        def note(signum, frame):
+            self.interrupted = True
+            log.warning("signal %d: held until every drone has answered its takeoff or landing", signum)
+
+        previous = {sig: signal.signal(sig, note) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
 
 @contextlib.contextmanager
@@ -569,7 +665,11 @@ def open_flight_day(config: FlightDayConfig, runner: str, chasers: str, twin: bo
             day.homes = homes
         yield day
     finally:
-        for link in links.values():
+        for role, link in links.items():
+            if link.flying:  # the episodes land every drone; this is for an error outside them
+                log.critical("%s is still flying as the flight day closes: land sent, unconfirmed", role)
+                with contextlib.suppress(OSError):
+                    link.land(wait=False)
             link.close()
         if mocap is not None:
             mocap.close()
@@ -653,6 +753,4 @@ def _interrupt(signum, frame):
 
 
 def _main_thread() -> bool:
-    import threading
-
     return threading.current_thread() is threading.main_thread()

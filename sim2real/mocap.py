@@ -10,7 +10,9 @@ Sources (``system``): the `motioncapture` library's backends ("optitrack", "vrpn
 simulator's poses, already Z up), "stream" (``params={"port": PORT, "host": "127.0.0.1"}``: the frames a twin in
 another process streams, `pb_pursuit.sim2real.pose_stream`, Z up; ``pb-pursuit twin --pose-port PORT``) and
 "replay" (``params={"log": path}``: a CSV of recorded poses with the columns t, name, x, y, z, qx, qy, qz, qw in
-the system's own axes, replayed one frame per call).
+the system's own axes, replayed one frame per call). The library's systems and "stream" are read by a thread of
+their own: `poses` waits at most ``wait_s`` (a ``params`` key, 0.1 s; ``FIRST_FRAME_S`` for the first frame)
+for a newer frame, so that a system that stops sending leaves its bodies stale instead of the caller blocked.
 
 Axes: a Y-up system (``up_axis="y"``, the default: OptiTrack and VRPN setups usually are) is turned Z-up by a
 +90 deg rotation about x, (x, y, z) -> (x, -z, y), applied to positions and orientations alike; ``up_axis="z"``
@@ -19,6 +21,7 @@ leaves them. A body the system does not report, or last reported more than ``sta
 """
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import socket
 import threading
@@ -32,6 +35,7 @@ from pb_pursuit.sim2real.pose_stream import MAX_FRAME_BYTES, parse_poses
 LIBRARY_SYSTEMS = ("optitrack", "vrpn", "vicon", "qualisys", "mock")
 SYSTEMS = LIBRARY_SYSTEMS + ("twin", "stream", "replay")
 UP_AXES = ("y", "z")
+FIRST_FRAME_S = 2.0  # s: how long the first call waits for a source's first frame (later calls: its ``wait_s``)
 _Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 _Y_UP_TO_Z_UP_QUAT = np.array([np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)])  # xyzw: +90 deg about x
 
@@ -61,20 +65,72 @@ def to_z_up(position, quaternion, up_axis: str) -> tuple[np.ndarray, np.ndarray]
     return _Y_UP_TO_Z_UP @ position, quat_multiply(quat_multiply(_Y_UP_TO_Z_UP_QUAT, quaternion), conjugate)
 
 
+class _NewestFrame:
+    """The newest frame a reader thread has put, for `take` to wait for: a source whose reads block (a socket, a
+    library's wait for the next frame) is read by a thread of its own, so that the flight loop never blocks
+    longer than ``wait_s`` on it and a stream that stops makes the bodies stale instead of hanging the loop."""
+
+    def __init__(self, wait_s: float):
+        self.wait_s = wait_s
+        self._newest, self._received, self._returned = None, 0, 0
+        self._arrived = threading.Condition()
+
+    def put(self, stamp: float, frame) -> None:
+        """Keep ``frame`` if its ``stamp`` is newer than the newest kept."""
+        with self._arrived:
+            if self._newest is None or stamp > self._newest[0]:
+                self._newest = (stamp, frame)
+                self._received += 1
+                self._arrived.notify_all()
+
+    def take(self):
+        """(stamp, frame) of the newest frame, waiting up to ``wait_s`` for one newer than the last taken (the
+        same again when none came), or up to ``FIRST_FRAME_S`` for the first (a system may take a moment to
+        send it after connecting); None when none has come."""
+        with self._arrived:
+            wait_s = self.wait_s if self._newest is not None else max(self.wait_s, FIRST_FRAME_S)
+            self._arrived.wait_for(lambda: self._received > self._returned, timeout=wait_s)
+            self._returned = self._received
+            return self._newest
+
+
 class _LibrarySource:
+    """A `motioncapture` backend, read by a thread of its own (the library's wait for the next frame has no
+    timeout and releases the GIL): `frame` waits up to ``wait_s`` for a newer frame, so a system that stops
+    sending leaves its bodies stale (and the flight day aborting) rather than the loop blocked."""
+
     live = True
 
     def __init__(self, system, params):
         import motioncapture
 
+        params = dict(params)
+        wait_s = check_positive("wait_s", params.pop("wait_s", 0.1))
         self.mc = motioncapture.connect(system, {str(k): str(v) for k, v in params.items()})
+        self._frames = _NewestFrame(wait_s)
+        self._running = True
+        self._reader = threading.Thread(target=self._read, name=f"mocap-{system}", daemon=True)
+        self._reader.start()
+        atexit.register(self.close)  # a reader still inside the library when the interpreter ends aborts it
+
+    def _read(self) -> None:
+        while self._running:
+            self.mc.waitForNextFrame()
+            now = time.monotonic()
+            self._frames.put(now, {name: (np.asarray(body.position, dtype=float),
+                                          np.array([body.rotation.x, body.rotation.y, body.rotation.z,
+                                                    body.rotation.w]), now)
+                                   for name, body in self.mc.rigidBodies.items()})
 
     def frame(self) -> dict:
-        self.mc.waitForNextFrame()
-        now = time.monotonic()
-        return {name: (np.asarray(body.position, dtype=float),
-                       np.array([body.rotation.x, body.rotation.y, body.rotation.z, body.rotation.w]), now)
-                for name, body in self.mc.rigidBodies.items()}
+        newest = self._frames.take()
+        return {} if newest is None else newest[1]
+
+    def close(self) -> None:
+        """Stop reading: the reader ends after the library's next frame (waited for up to a second)."""
+        self._running = False
+        atexit.unregister(self.close)
+        self._reader.join(timeout=1.0)
 
 
 class _TwinSource:
@@ -111,8 +167,7 @@ class _StreamSource:
             self.socket.close()
             raise OSError(f"cannot listen for the pose stream on {self.address[0]}:{self.address[1]}: {exc}") from exc
         self.socket.settimeout(0.2)
-        self._newest, self._received, self._returned = None, 0, 0
-        self._arrived = threading.Condition()
+        self._frames = _NewestFrame(self.wait_s)
         self._running = True
         self._reader = threading.Thread(target=self._read, name="mocap-stream", daemon=True)
         self._reader.start()
@@ -130,19 +185,13 @@ class _StreamSource:
                 self.errors += 1
                 continue
             self.offset = min(self.offset, time.monotonic() - frame[0])
-            with self._arrived:
-                if self._newest is None or frame[0] > self._newest[0]:
-                    self._newest = frame
-                    self._received += 1
-                    self._arrived.notify_all()
+            self._frames.put(*frame)
 
     def frame(self) -> dict:
-        with self._arrived:
-            self._arrived.wait_for(lambda: self._received > self._returned, timeout=self.wait_s)
-            if self._newest is None:
-                return {}
-            self._returned = self._received
-            sent, poses = self._newest
+        newest = self._frames.take()
+        if newest is None:
+            return {}
+        sent, poses = newest
         t = sent + self.offset
         return {name: (np.array(p, dtype=float), np.array(q, dtype=float), t) for name, (p, q) in poses.items()}
 

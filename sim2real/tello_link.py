@@ -10,17 +10,22 @@
 - The command socket binds an ephemeral local port, so any number of links and processes share a machine; the
   drone answers to it. Replies from any other address are ignored: a link talks only to the drone it was given.
 - A reply is matched to its command: replies still queued (late or duplicated datagrams) are discarded before a
-  command is sent; control commands wait for "ok" (takeoff and land for seconds) and raise `TelloError` on
-  "error" or silence (a takeoff or landing whose "ok" was lost counts as done once the drone's state says it
-  is hovering at its takeoff height, or down with its motors off; one that the state shows no sign of within
-  ``UNSEEN_S`` is sent again);
+  command is sent, and one that cannot be the answer (anything but "ok" or "error ..." to a control command,
+  "ok" to a query) is passed over when it arrives later; control commands wait for "ok" (takeoff and land for
+  seconds) and raise `TelloError` on "error" or silence (a takeoff or landing whose "ok" was lost counts as
+  done once the drone's state says it is hovering at its takeoff height, or down with its motors off; one that
+  the state shows no sign of within ``UNSEEN_S`` is sent again; a landing refused by a drone whose state says
+  it is down with its motors off counts as done: it was on the floor already);
   ``rc`` is never answered and is sent at most ``max_rc_hz`` times a second.
 - The state port is shared by every drone (8890 on a real network): one `StateReceiver` per port and process
   demultiplexes the datagrams by source address, so each link reads its own drone's state.
-- Safety: a watchdog sends ``rc 0 0 0 0`` (hover) when no velocity has come for ``watchdog_s``; a keepalive
-  sends ``command`` from a socket of its own when the link has been quiet for ``keepalive_s`` (a Tello lands
-  itself after 15 s without a command); `emergency` stops the motors; leaving a ``with TelloLink(...)`` block
-  lands a flying drone.
+- Safety: a watchdog sends ``rc 0 0 0 0`` (hover) when no velocity has come for ``watchdog_s``, and again every
+  ``HOVER_RESEND_S`` while none comes (one lost datagram must not leave the drone on its last sticks); a
+  keepalive sends ``command`` from a socket of its own when the link has been quiet for ``keepalive_s`` (a
+  Tello lands itself after 15 s without a command); `emergency` stops the motors, and the link then refuses
+  to take off; ``flying`` is set when a takeoff is sent, not when it is confirmed, so that whatever lands the
+  flying drones also lands one whose takeoff was under way or unconfirmed; leaving a ``with TelloLink(...)``
+  block lands a flying drone.
 """
 from __future__ import annotations
 
@@ -42,6 +47,8 @@ AIRBORNE_VZ_DMS = 1  # ... once it no longer climbs: "vgz" at most this [dm/s]
 SETTLED_POLL_S = 0.1  # how often an unanswered takeoff or landing checks the drone's state
 UNSEEN_S = 3.0  # a takeoff or landing the state shows no sign of after this long was lost on the way: sent again
 SINKING_CM = 10  # a landing has begun once "h" is this much lower than when it was sent
+REFUSED_LAND_S = 1.0  # how long a refused landing waits for a state saying the drone is down (the state: 10 Hz)
+HOVER_RESEND_S = 0.2  # while no velocity comes, the watchdog's hover goes again this often
 
 
 class TelloError(RuntimeError):
@@ -136,12 +143,14 @@ class TelloLink:
         self.retries = check_count("retries", retries, minimum=1)
         self.min_rc_interval = 1.0 / check_positive("max_rc_hz", max_rc_hz)
         self.local_ip = local_ip
-        self.flying = False
+        self.flying = False  # a takeoff was sent and no landing has been confirmed since
+        self.emergency_stopped = False  # `emergency` was sent: the link refuses to take off until it is closed
         self.sticks_sent = (0, 0, 0, 0)
         self._socket: socket.socket | None = None
         self._keepalive_socket: socket.socket | None = None
         self._receiver: StateReceiver | None = None
         self._command_lock = threading.Lock()
+        self._takeoff_lock = threading.Lock()  # `emergency` and each takeoff datagram: one never overtakes the other
         self._last_velocity = 0.0
         self._last_rc = 0.0
         self._last_command = 0.0
@@ -153,11 +162,11 @@ class TelloLink:
         """Open the sockets, enter SDK mode (``command``, with retries) and start the watchdog."""
         if self._socket is not None:
             return
-        self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._socket.bind((self.local_ip, 0))
-        self._keepalive_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._keepalive_socket.bind((self.local_ip, 0))
         try:
+            self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self._socket.bind((self.local_ip, 0))
+            self._keepalive_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self._keepalive_socket.bind((self.local_ip, 0))
             self._receiver = StateReceiver.acquire(self.local_ip, self.state_port)
             self._control("command")
         except BaseException:
@@ -180,6 +189,7 @@ class TelloLink:
             if sock is not None:
                 sock.close()
         self._socket = self._keepalive_socket = None
+        self.emergency_stopped = False
 
     def __enter__(self) -> TelloLink:
         self.connect()
@@ -196,9 +206,10 @@ class TelloLink:
     def takeoff(self) -> None:
         """Take off, waiting until the drone says "ok" or, where that answer was lost, until a state it sent after
         the command says it hovers at its takeoff height (`_airborne_since`). A takeoff whose motors the state
-        has not shown running within ``UNSEEN_S`` was lost on the way and is sent again."""
+        has not shown running within ``UNSEEN_S`` was lost on the way and is sent again. ``flying`` is set
+        when the first datagram goes: a takeoff that fails may still have lifted the drone. TelloError, and
+        nothing sent, after `emergency`."""
         self._control("takeoff", settled=self._airborne_since, started=self._motors_run_since)
-        self.flying = True
 
     def land(self, wait: bool = True) -> None:
         """Land; with ``wait`` (the default) until the drone says "ok", or, where that answer was lost, until a
@@ -209,18 +220,26 @@ class TelloLink:
         way and is sent again."""
         self._send_rc((0, 0, 0, 0))
         if wait:
-            height = self.state.get("h", float("inf"))
-            self._control("land", settled=self._down_since, started=lambda sent: (
-                self.state.get("received", -1.0) > sent and self.state.get("h", height) <= height - SINKING_CM))
+            height, asked = self.state.get("h", float("inf")), time.monotonic()
+            try:
+                self._control("land", settled=self._down_since, started=lambda sent: (
+                    self.state.get("received", -1.0) > sent and self.state.get("h", height) <= height - SINKING_CM))
+            except TelloError:
+                if not self._becomes(lambda: self._down_since(asked), REFUSED_LAND_S):
+                    raise
+                log.info("Tello %s refused to land, and its state says it is down: it was on the floor", self.ip)
         else:
             for _ in range(3):
                 self._send(b"land")
         self.flying = False
 
     def emergency(self) -> None:
-        """Stop the motors at once (the drone falls): sent without waiting, twice, for a lossy link."""
-        for _ in range(2):
-            self._send(b"emergency")
+        """Stop the motors at once (the drone falls): sent without waiting, twice, for a lossy link. From then on
+        the link refuses to take off (a takeoff under way sends no more tries); closing it clears that."""
+        with self._takeoff_lock:
+            self.emergency_stopped = True
+            for _ in range(2):
+                self._send(b"emergency")
         self.flying = False
 
     def stop(self) -> None:
@@ -272,9 +291,19 @@ class TelloLink:
         self.sticks_sent, self._last_rc = tuple(values), now
 
     def _control(self, command: str, settled=None, started=None) -> None:
-        answer = self._exchange(command, CONTROL_TIMEOUTS.get(command, self.timeout_s), settled, started)
+        answer = self._exchange(command, CONTROL_TIMEOUTS.get(command, self.timeout_s), settled, started,
+                                answers=_is_control_answer)
         if answer.lower() != "ok":
             raise TelloError(f"Tello {self.ip} answered {answer!r} to {command!r}")
+
+    def _becomes(self, condition, seconds: float) -> bool:
+        """Whether ``condition()`` holds within ``seconds``, asked every ``SETTLED_POLL_S``."""
+        deadline = time.monotonic() + seconds
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(SETTLED_POLL_S)
+        return True
 
     def _down_since(self, sent: float) -> bool:
         """Whether a state received after time ``sent`` (time.monotonic) says the drone is on the floor with its
@@ -297,18 +326,21 @@ class TelloLink:
         return (state.get("received", -1.0) > sent and state.get("h", 0) >= AIRBORNE_HEIGHT_CM
                 and abs(state.get("vgz", AIRBORNE_VZ_DMS + 1)) <= AIRBORNE_VZ_DMS)
 
-    def _exchange(self, command: str, timeout: float, settled=None, started=None) -> str:
-        """Send ``command`` and return the drone's answer, retrying on silence; stale replies are dropped. While
-        no answer has come, ``settled(time the command was first sent)`` is asked every ``SETTLED_POLL_S``: once
-        it says the command has taken effect, that counts as "ok" (the next try would only wait for the same
-        answer again); and when ``started(time this try was sent)`` still says no after ``UNSEEN_S``, the
-        command never arrived, and the next try goes at once instead of at the end of this one."""
+    def _exchange(self, command: str, timeout: float, settled=None, started=None, answers=None) -> str:
+        """Send ``command`` and return the drone's answer, retrying on silence; stale replies are dropped: those
+        queued before the command goes, and those arriving later that ``answers(text)`` says cannot be its answer
+        (default: "ok", which no query is answered with). While no answer has come, ``settled(time the command
+        was first sent)`` is asked every ``SETTLED_POLL_S``: once it says the command has taken effect, that
+        counts as "ok" (the next try would only wait for the same answer again); and when ``started(time this
+        try was sent)`` still says no after ``UNSEEN_S``, the command never arrived, and the next try goes at
+        once instead of at the end of this one."""
         sock = self._require_socket()
-        first_sent = time.monotonic()
+        answers = answers or _is_query_answer
         with self._command_lock:
+            first_sent = time.monotonic()
             for attempt in range(self.retries):
                 self._drain(sock)
-                self._send(command.encode("ascii"))
+                self._send_command(command)
                 sent = time.monotonic()
                 deadline = sent + timeout
                 while (left := deadline - time.monotonic()) > 0:
@@ -325,9 +357,26 @@ class TelloLink:
                         continue
                     if source != (self.ip, self.cmd_port):
                         continue  # not our drone
-                    return data.decode("ascii", errors="replace").strip()
+                    answer = data.decode("ascii", errors="replace").strip()
+                    if answers(answer):
+                        return answer
+                    log.warning("Tello %s: %r passed over as the answer to %r (a late reply)", self.ip, answer,
+                                command)
                 log.warning("Tello %s: no answer to %r (try %d of %d)", self.ip, command, attempt + 1, self.retries)
         raise TelloError(f"Tello {self.ip} did not answer {command!r} ({self.retries} tries, {timeout} s each)")
+
+    def _send_command(self, command: str) -> None:
+        """One datagram of ``command``; a takeoff only while no `emergency` has been sent (TelloError), and it
+        sets ``flying``."""
+        if command != "takeoff":
+            self._send(command.encode("ascii"))
+            return
+        with self._takeoff_lock:
+            if self.emergency_stopped:
+                raise TelloError(f"Tello {self.ip} was stopped by an emergency: it does not take off again until "
+                                 f"the link is closed and connected anew")
+            self.flying = True
+            self._send(b"takeoff")
 
     def _keepalive(self) -> None:
         """``command`` from a socket of its own, answers unread: its "ok" then never reaches the command socket,
@@ -356,10 +405,24 @@ class TelloLink:
             time.sleep(min(0.05, self.watchdog_s / 3))
             now = time.monotonic()
             try:
-                if self.flying and self.sticks_sent != (0, 0, 0, 0) and now - self._last_velocity > self.watchdog_s:
-                    log.warning("Tello %s: no velocity for %.2f s, hovering", self.ip, now - self._last_velocity)
+                idle = now - self._last_velocity
+                if self.flying and idle > self.watchdog_s and not self._command_lock.locked() and (
+                        self.sticks_sent != (0, 0, 0, 0) or now - self._last_rc >= HOVER_RESEND_S):
+                    if self.sticks_sent != (0, 0, 0, 0):
+                        log.warning("Tello %s: no velocity for %.2f s, hovering", self.ip, idle)
                     self._send_rc((0, 0, 0, 0))
                 if now - self._last_command > self.keepalive_s:
                     self._keepalive()
             except OSError:
                 return
+
+
+def _is_control_answer(text: str) -> bool:
+    """A control command is answered "ok" or "error ..." (the Tello's reason after it, if any)."""
+    word = text.lower()
+    return word == "ok" or word.startswith("error")
+
+
+def _is_query_answer(text: str) -> bool:
+    """A query is answered with its value, never "ok" (that is a control command's late answer)."""
+    return text.lower() != "ok"

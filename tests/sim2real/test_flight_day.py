@@ -70,14 +70,15 @@ def test_fly_twin_runs_a_flight_day_end_to_end(config_file, tmp_path, capsys):
     assert json.loads(report.read_text())["per_angle"][0]["angle [deg]"] == 30
 
 
-def fly(config_file, runner="apf", chasers="pid", before=None, settle_s=0.0, **twin_options):
-    """One episode on the twin; ``before(day)`` may plant a fault first. Returns (row, the twin's modes, read
-    once the drones are all landing or ``settle_s`` has passed)."""
+def fly(config_file, runner="apf", chasers="pid", before=None, settle_s=0.0, episodes=1, **twin_options):
+    """A flight day of ``episodes`` on the twin; ``before(day)`` may plant a fault first. Returns (the first
+    episode's row, the twin's modes, read once the drones are all landing or ``settle_s`` has passed)."""
     config = load_flight_day(config_file)
     with open_flight_day(config, runner, chasers, twin=True, **twin_options) as day:
         if before is not None:
             before(day)
-        result = day.run(1, seed=0)
+        result = day.run(episodes, seed=0)
+        fly.episodes_flown = len(result["per_episode"])
         deadline = time.monotonic() + settle_s
         while True:  # a drone left to itself takes its time to land
             time.sleep(0.1)
@@ -147,9 +148,10 @@ def test_a_drone_that_stops_answering_mid_flight(config_file, caplog):
         when_playing(day, lambda d: d.twin.silence(1))
 
     row, modes = fly(config_file, runner="straight", chasers="random", before=plant, settle_s=6.0,
-                     auto_land_s=4.0)
+                     auto_land_s=4.0, episodes=2)
     assert row["outcome"] == "aborted" and "chaser_0 stopped answering" in row["reason"]
     assert not row["landed"] and "chaser_0 did not confirm its landing" in caplog.text
+    assert "the flight day ends here" in caplog.text and fly.episodes_flown == 1  # the second never flew
     assert modes[0] == modes[2] == "landed"
     assert modes[1] in ("landing", "landed")  # it lands itself, as a Tello does after hearing nothing
 
@@ -170,6 +172,80 @@ def test_a_policy_that_returns_nan(config_file, caplog):
     assert row["landed"] and modes == ["landed"] * 3
 
 
+class BrokenPolicy:
+    role, n_chasers, act_dim, frame = "chaser", 2, 4, "yaw"
+
+    def act(self, obs):
+        raise RuntimeError("the policy broke")
+
+
+def test_an_unforeseen_error_lands_every_drone_then_goes_on_up(config_file):
+    config = load_flight_day(config_file)
+    with open_flight_day(config, "apf", "pid", twin=True) as day:
+        day.chasers.policy = BrokenPolicy()
+        with pytest.raises(RuntimeError, match="the policy broke"):
+            day.run(2, seed=0)
+        time.sleep(0.1)
+        assert day.twin.modes() == ["landed"] * 3 and not any(link.flying for link in day.links.values())
+    summary = json.loads((Path(config.log_dir) / "results.jsonl").read_text().splitlines()[-1])
+    (row,) = summary["per_episode"]
+    assert row["reason"] == "error: RuntimeError: the policy broke" and row["landed"]
+
+
+def signal_on(link, method, count=1):
+    """SIGINT to this process as ``link.method`` is called (its first ``count`` calls), then the call."""
+    original, calls = getattr(link, method), []
+
+    def interrupted(*args, **kwargs):
+        if len(calls) < count:
+            calls.append(method)
+            os.kill(os.getpid(), signal.SIGINT)
+        return original(*args, **kwargs)
+
+    setattr(link, method, interrupted)
+    return calls
+
+
+@pytest.mark.parametrize("when", ["during the takeoff", "playing, then again during the landing"])
+def test_no_signal_leaves_a_drone_flying(config_file, when):
+    config = load_flight_day(config_file)
+    with open_flight_day(config, "straight", "random", twin=True) as day:
+        if when == "during the takeoff":
+            signals = signal_on(day.links["chaser_1"], "takeoff")
+        else:
+            when_playing(day, lambda d: (time.sleep(0.3), os.kill(os.getpid(), signal.SIGINT)))
+            signals = signal_on(day.links["runner"], "land", count=2)  # the landing's own, and a second Ctrl-C
+        with pytest.raises(KeyboardInterrupt):
+            day.run(2, seed=0)
+        assert signals
+        time.sleep(0.1)
+        assert day.twin.modes() == ["landed"] * 3 and not any(link.flying for link in day.links.values())
+        assert [d.commands["takeoff"] for d in day.twin.drones] == [1, 1, 1]  # every takeoff finished, then landed
+        assert all(d.commands["land"] >= 1 for d in day.twin.drones)
+    summary = json.loads((Path(config.log_dir) / "results.jsonl").read_text().splitlines()[-1])
+    assert len(summary["per_episode"]) == 1 and summary["per_episode"][0]["landed"]
+
+
+def test_nothing_takes_off_after_an_emergency_or_without_a_drones_state(config_file):
+    config = load_flight_day(config_file)
+    with open_flight_day(config, "apf", "pid", twin=True) as day:
+        preflight = day._preflight
+        day._preflight = lambda: (day.emergency("emergency key"), preflight())  # pressed during the preflight
+        result = day.run(1, seed=0)
+        assert result["per_episode"][0]["reason"] == "emergency key"
+        assert [d.commands["takeoff"] for d in day.twin.drones] == [0, 0, 0]
+    with open_flight_day(config, "apf", "pid", twin=True) as day:
+        link = day.links["chaser_0"]
+        receiver = link._receiver
+        link._receiver = type("NoState", (), {"state_of": staticmethod(lambda ip: {})})()  # a wrong state port
+        try:
+            result = day.run(1, seed=0)
+        finally:
+            link._receiver = receiver
+        assert result["per_episode"][0]["reason"].startswith("preflight: no state from chaser_0")
+        assert [d.commands["takeoff"] for d in day.twin.drones] == [0, 0, 0]
+
+
 def test_sigint_in_the_middle_of_an_episode(config_file):
     config = load_flight_day(config_file)
     with open_flight_day(config, "straight", "random", twin=True) as day:
@@ -184,11 +260,23 @@ def test_sigint_in_the_middle_of_an_episode(config_file):
     assert summary["per_episode"][0]["reason"].startswith("interrupted")
 
 
-def test_a_bad_flight_day_file_is_refused(tmp_path, capsys):
+@pytest.mark.parametrize("old, new, message", [
+    ("rate_hz: 50", "rate_hz: 50\nrate: 10", "unknown key(s) ['rate']"),
+    (", home: [0.0, 2.5]", "", "home must be given for every drone or for none; ['chaser_0'] have none"),
+    ("home: [0.0, 2.5]", "home: [0.0, 9.5]", "chaser_0's home [0.0, 9.5] must lie inside the flight room"),
+    ("home: [0.0, 2.5]", "home: [0.0, 2.5, 1.0]", "home must be given as [x, y] for every drone"),
+    ("home: [0.0, 2.5]", "home: 2.5", "chaser_0's home must be a list [x, y]"),
+    ("body: chaser_1", "body: chaser_0", "need a mocap body of their own"),
+    ("up_axis: y", "up_axis: Z", "mocap.up_axis must be one of ['y', 'z'], got 'Z'"),
+    ("stale_s: 0.1", "stale_s: 0.1\n  rate: 100", "mocap: unknown key(s) ['rate']"),
+    ("watchdog_s: 0.3", "watchdog: 0.3", "link: unknown key(s) ['watchdog']"),
+])
+def test_a_bad_flight_day_file_is_refused(tmp_path, capsys, old, new, message):
     bad = tmp_path / "bad.yaml"
-    bad.write_text(CONFIG.read_text().replace("rate_hz: 50", "rate_hz: 50\nrate: 10"))
+    assert old in CONFIG.read_text()
+    bad.write_text(CONFIG.read_text().replace(old, new, 1))
     assert main(["fly", "--config", str(bad), "--twin"]) == 2
-    assert "unknown key(s) ['rate']" in " ".join(capsys.readouterr().err.split())
+    assert message in " ".join(capsys.readouterr().err.split())
 
 
 def test_the_emergency_stop_ends_the_day_with_every_motor_off(config_file, caplog):

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from pb_pursuit.sim2real import tello_link
+from pb_pursuit.sim2real import protocol, tello_link
 from pb_pursuit.sim2real.tello_link import StateReceiver, TelloError, TelloLink
 from pb_pursuit.sim2real.twin import TelloTwin
 
@@ -64,6 +64,10 @@ def test_the_watchdog_hovers_a_drone_whose_velocities_stop(state_port):
             assert wait_for(lambda: twin.drones[0].current == (0, 0, 0, 0) and twin.drones[0].commands["rc"] >= 2,
                             timeout=2.0)
             assert link.sticks_sent == (0, 0, 0, 0)
+            # and again while no velocity comes, so that one lost datagram does not leave it on its last sticks
+            sent = twin.drones[0].commands["rc"]
+            time.sleep(5 * tello_link.HOVER_RESEND_S)
+            assert 3 <= twin.drones[0].commands["rc"] - sent <= 7
 
 
 def test_the_keepalive_speaks_when_the_link_is_quiet(state_port):
@@ -193,13 +197,17 @@ def test_a_takeoff_that_never_arrives_is_not_taken_for_one(state_port, monkeypat
                                 else handle(drone, command, address))
             with pytest.raises(TelloError, match="did not answer 'takeoff'"):
                 link.takeoff()
-            assert twin.modes() == ["landed"] and not link.flying
+            # unconfirmed, it counts as flying (a real one may be up), so that whatever lands the drones lands it
+            assert twin.modes() == ["landed"] and link.flying
+            link.land()
+            assert not link.flying and twin.drones[0].commands["land"] == 1
         finally:
             link.close()
 
 
 class FakeTello:
-    """A UDP endpoint that answers what a test tells it to, from where a test tells it to."""
+    """A UDP endpoint that answers what a test tells it to, from where a test tells it to ("ok" to anything else
+    but ``rc``)."""
 
     def __init__(self, ip="127.0.0.9"):
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -223,6 +231,8 @@ class FakeTello:
                 return
             text = data.decode()
             self.received.append(text)
+            if text.startswith("rc "):
+                continue  # never answered, as by a Tello
             time.sleep(self.delays.get(text, 0.0))
             for sender, reply in self.script.get(text, [(self.socket, "ok")]):
                 sender.sendto(reply.encode(), client)
@@ -241,13 +251,18 @@ def test_replies_from_strangers_and_stale_replies_are_never_taken(state_port):
         link = TelloLink(fake.address[0], cmd_port=fake.address[1], state_port=state_port, local_ip="127.0.0.1",
                          timeout_s=0.5)
         link.connect()
-        # a duplicated "ok" left over from the last command, then another address's answer, then the drone's
-        fake.script["battery?"] = [(fake.socket, "ok"), (stranger, "99"), (fake.socket, "ok")]
-        first = link.query("battery?")  # the first datagram from the drone is taken ...
-        assert first == "ok"
+        # the answer, another address's, then the answer again (a duplicated datagram)
+        fake.script["battery?"] = [(fake.socket, "64"), (stranger, "99"), (fake.socket, "64")]
+        assert link.query("battery?") == "64"  # the first datagram from the drone is taken ...
         time.sleep(0.1)  # the duplicate has arrived before the next command is sent
-        fake.script["battery?"] = [(stranger, "99"), (fake.socket, "64")]
-        assert link.query("battery?") == "64"  # ... the stale "ok" dropped, the stranger ignored
+        fake.script["battery?"] = [(stranger, "99"), (fake.socket, "63")]
+        assert link.query("battery?") == "63"  # ... the stale "64" dropped, the stranger ignored
+        # late replies that arrive after the command went, before its answer: passed over where they cannot be it
+        fake.script["battery?"] = [(fake.socket, "ok"), (fake.socket, "61")]
+        assert link.query("battery?") == "61"  # no query is answered "ok"
+        fake.script["takeoff"] = [(fake.socket, "61"), (fake.socket, "ok")]
+        link.takeoff()  # a control command is answered "ok" or "error": the late "61" is not its refusal
+        assert link.flying
         link.close()
     finally:
         stranger.close()
@@ -267,6 +282,68 @@ def test_a_keepalive_s_late_answer_never_passes_for_the_answer_to_the_next_comma
         link.close()
     finally:
         fake.close()
+
+
+def test_a_drone_on_the_floor_that_refuses_to_land_counts_as_landed(state_port):
+    """A real Tello may answer "error" to a landing when it is on the floor already; its state then says so."""
+    fake = FakeTello()
+    state = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    state.bind((fake.address[0], 0))  # the drone's address: a link reads the states that come from its drone
+    try:
+        link = TelloLink(fake.address[0], cmd_port=fake.address[1], state_port=state_port, local_ip="127.0.0.1")
+        link.connect()
+        fake.script["land"] = [(fake.socket, "error")]
+        with pytest.raises(TelloError, match="answered 'error' to 'land'"):
+            link.land()  # no state says where it is: refused is refused
+        link.flying = True
+        running = threading.Event()
+        running.set()
+
+        def on_the_floor():  # motors still since long ago ("time" unchanged), 0 cm up, at 10 Hz
+            while running.is_set():
+                state.sendto(protocol.format_state(0, 0, 0, 0, 0, 0, h=0, bat=80, tof=10, baro=0.0, time_s=12),
+                             ("127.0.0.1", state_port))
+                time.sleep(0.1)
+
+        sender = threading.Thread(target=on_the_floor, daemon=True)
+        sender.start()
+        assert wait_for(lambda: link.state.get("h") == 0)
+        time.sleep(tello_link.MOTORS_STILL_S)  # the motor time has not changed for that long
+        link.land()
+        assert not link.flying and fake.received.count("land") == 2
+        running.clear()
+        sender.join()
+        link.close()
+    finally:
+        state.close()
+        fake.close()
+
+
+def test_after_an_emergency_the_link_refuses_to_take_off(state_port):
+    with TelloTwin(n_drones=1, state_port=state_port) as twin:
+        link = link_to(twin, 0)
+        try:
+            link.emergency()
+            with pytest.raises(TelloError, match="stopped by an emergency"):
+                link.takeoff()
+            assert twin.drones[0].commands["takeoff"] == 0 and not link.flying and twin.modes() == ["landed"]
+        finally:
+            link.close()
+        link.connect()  # closed and connected anew, it flies again
+        try:
+            link.takeoff()
+            assert twin.modes() == ["flying"]
+            link.land()
+        finally:
+            link.close()
+
+
+def test_a_link_that_cannot_bind_is_not_left_half_connected():
+    link = TelloLink("127.0.0.1", local_ip="192.0.2.1")  # an address of no interface here (TEST-NET-1)
+    for _ in range(2):  # the second try fails the same way instead of passing for connected
+        with pytest.raises(OSError):
+            link.connect()
+        assert link._socket is None and link._keepalive_socket is None
 
 
 def test_bad_link_settings_are_refused():

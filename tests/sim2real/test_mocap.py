@@ -1,7 +1,9 @@
 """The mocap adapter: Y-up to Z-up for positions and orientations, bodies lost and stale, the velocity estimate,
 over the motioncapture library's mock backend, the twin and a replayed log."""
 import socket
+import threading
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -52,6 +54,39 @@ def test_the_library_mock_backend_through_the_adapter():
     assert poses["runner"].valid and not poses["box"].valid  # the box is not tracked
     np.testing.assert_allclose(poses["runner"].position, [1.0, -3.0, 2.0], atol=1e-6)
     assert np.isnan(poses["box"].position).all()
+    mocap.close()
+
+
+class StallingSystem:
+    """A motioncapture system that sends ``frames`` frames at 100 Hz, then nothing: its wait never returns."""
+
+    def __init__(self, frames):
+        self.frames, self.sent, self.stalled = frames, 0, threading.Event()
+        self.rigidBodies = {"runner": SimpleNamespace(position=np.array([1.0, 2.0, 3.0]),
+                                                      rotation=SimpleNamespace(x=0.0, y=0.0, z=0.0, w=1.0))}
+
+    def waitForNextFrame(self):
+        if self.sent >= self.frames:
+            self.stalled.set()
+            threading.Event().wait()  # the stream died: no frame ever again
+        time.sleep(0.01)
+        self.sent += 1
+
+
+def test_a_library_system_that_stops_sending_leaves_its_bodies_stale_not_the_loop_blocked(monkeypatch):
+    import motioncapture
+
+    system = StallingSystem(frames=5)
+    monkeypatch.setattr(motioncapture, "connect", lambda name, params: system)
+    mocap = MocapAdapter("vrpn", {"hostname": "192.0.2.1"}, bodies=["runner"], up_axis="z", stale_s=0.1)
+    assert mocap.poses()["runner"].valid
+    assert system.stalled.wait(timeout=2.0)
+    started = time.monotonic()
+    seen = [mocap.poses()["runner"].valid for _ in range(5)]
+    assert time.monotonic() - started < 5 * 0.1 + 0.5  # each call waited its wait_s (0.1 s), not for ever
+    assert not any(seen[1:])  # stale since the last frame came
+    np.testing.assert_allclose(mocap.poses()["runner"].position, [1.0, 2.0, 3.0])  # where it was last seen
+    mocap.close()
 
 
 def test_the_twin_source_estimates_velocity_and_goes_stale():
