@@ -359,8 +359,10 @@ def test_bad_link_settings_are_refused():
 
 def test_velocity_nan_sends_nothing(state_port):
     with TelloTwin(n_drones=1, state_port=state_port) as twin:
-        with link_to(twin, 0) as link:
+        with link_to(twin, 0, watchdog_s=5.0) as link:  # its hover would be an rc of its own
             link.takeoff()
+            link.send_velocity(0.0, 0.0, 0.0, 0.0)  # fed: the watchdog keeps quiet for 5 s
+            time.sleep(0.1)
             before = twin.drones[0].commands["rc"]
             with pytest.raises(ValueError, match="finite"):
                 link.send_velocity(float("nan"), 0.0, 0.0, 0.0)
