@@ -28,8 +28,7 @@ def main(argv=None) -> int:
     # argparse takes "--opt=--" for an empty list, whatever the option's type: refuse it like any bad value
     command = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices[args.command]
     for action in command._actions:
-        if action.nargs is None and not isinstance(action.default, list) \
-                and isinstance(getattr(args, action.dest, None), list):
+        if action.nargs is None and not isinstance(action.default, list) and getattr(args, action.dest, None) == []:
             from pb_pursuit.cli.output import fail
 
             return fail(ValueError(f"{'/'.join(action.option_strings)} needs a value, got none"))

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import time
 
-from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, progress, write_result
+from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, policy_files, progress, write_result
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.common.vocabulary import DYNAMICS, SCENARIO_NAMES
 
 
 def register(sub) -> None:
     parser = sub.add_parser("eval", help="a runner policy against a chaser policy over seeded episodes: success "
-                                         "rate with its 95% interval, outcomes, steps")
+                                         "rate with its 95%% interval, outcomes, steps")
     parser.add_argument("--runner", required=True, help="runner policy: a built-in, a shipped policy (ams, "
                                                         "ppo, direct, cpc-tp), a .onnx or .zip path, "
                                                         "mlagents:PATH, or 'released'")
@@ -37,7 +37,7 @@ def run(args) -> int:
     from pb_pursuit.eval import evaluate  # here, so that the command line starts without PyBullet
 
     try:
-        check_outputs(args)
+        check_outputs(args, inputs=policy_files(args.runner, args.chasers))
         with progress(f"{args.runner} runner vs {args.chasers} chasers, {args.scenario}", args.episodes) as advance:
             start = time.perf_counter()
             result = evaluate(args.runner, args.chasers, args.episodes, scenario=args.scenario,

@@ -3,6 +3,8 @@ status 2, and the ``--json PATH`` result file."""
 from __future__ import annotations
 
 import contextlib
+import os
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -12,8 +14,10 @@ from rich.progress import Progress
 
 from pb_pursuit.common.atomic_write import write_json
 
-console = Console()
-errors = Console(stderr=True)
+# Piped or redirected, rich would cut tables to 80 columns and wrap a refusal over several lines: wider there
+# (COLUMNS still wins), and a refusal stays the one line it is
+console = Console(width=None if sys.stdout.isatty() or "COLUMNS" in os.environ else 160)
+errors = Console(stderr=True, soft_wrap=True)
 
 
 def fail(exc: Exception) -> int:
@@ -61,6 +65,13 @@ def check_outputs(args, outputs: dict | None = None, inputs: tuple = ()) -> None
         if resolved in written:
             raise ValueError(f"{what} {path} is also {written[resolved]}: one would overwrite the other")
         written[resolved] = what
+
+
+def policy_files(*specs: str) -> tuple:
+    """The files among policy specs (a ``.onnx`` or ``.zip`` path, ``mlagents:PATH``), which no output may
+    overwrite; built-in and shipped names are not files."""
+    paths = (spec.split(":", 1)[1] if spec.startswith("mlagents:") else spec for spec in specs)
+    return tuple(path for path in paths if Path(path).is_file())
 
 
 def add_json_option(parser, what: str) -> None:

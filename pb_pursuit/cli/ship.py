@@ -3,7 +3,9 @@
 paper's baselines."""
 from __future__ import annotations
 
-from pb_pursuit.cli.output import console, fail
+from pathlib import Path
+
+from pb_pursuit.cli.output import check_outputs, console, fail
 from pb_pursuit.common.assets import SHIPPED_POLICIES
 from pb_pursuit.common.checks import MAX_EPISODES, MAX_WORKERS, check_count
 
@@ -28,6 +30,8 @@ def run(args) -> int:
     try:
         check_count("--episodes", args.episodes, minimum=1, maximum=MAX_EPISODES)
         check_count("--workers", args.workers, minimum=1, maximum=MAX_WORKERS)
+        if args.out is not None:
+            check_outputs(args, {"--out": Path(args.out) / args.name / "README.md"})
         with console.status("evaluating the policies for the model card") as status:
             folder = ship(args.run_dir, args.name, destination=args.out, unfinished=args.unfinished,
                           episodes=args.episodes, workers=args.workers,

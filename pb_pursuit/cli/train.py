@@ -5,17 +5,18 @@ from __future__ import annotations
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeRemainingColumn
 from rich.text import Text
 
-from pb_pursuit.cli.output import console, fail
+from pb_pursuit.cli.output import check_outputs, console, fail
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.common.checks import MAX_WORKERS, check_count
+from pb_pursuit.training.recipe import recipe_names
 
 
 def register(sub) -> None:
     parser = sub.add_parser("train", help="AMS-PPO training from a recipe (resumable): S0, then chasers and runner "
                                           "in turn until their success rates meet")
     source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--config", metavar="RECIPE", help="a shipped recipe (paper, quick, smoke, direct, "
-                                                           "ppo_vs_pid, cpc_tp) or a recipe YAML path")
+    source.add_argument("--config", metavar="RECIPE", help=f"a shipped recipe ({', '.join(recipe_names())}) or a "
+                                                           f"recipe YAML path")
     source.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
     parser.add_argument("--out", metavar="DIR", help="the new run directory (with --config; default runs/RECIPE)")
     parser.add_argument("--cold-start-from", metavar="RUN", help="adopt the S0 of the run in RUN (trained by a "
@@ -96,6 +97,8 @@ def run(args) -> int:
         recipe = load_recipe(args.config) if args.config is not None else None
         if recipe is not None and out is None:
             out = str(Path("runs") / recipe.name)
+        if out is not None:
+            check_outputs(args, {"--out": Path(out) / "manifest.json"})
         if (recipe is not None and recipe.sweep) or (args.resume and (Path(args.resume) / SWEEP).is_file()):
             if args.cold_start_from is not None or amend:
                 raise ValueError(f"{'--cold-start-from' if args.cold_start_from else '--amend'} goes with one run, "

@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 
 from pb_pursuit.cli.output import console, fail
+from pb_pursuit.common.checks import check_positive
 
 
 def register(sub) -> None:
@@ -28,6 +29,8 @@ def run(args) -> int:
     flight_day = args.drones == len(FLIGHT_HOMES)  # parked where the flight-day file's homes are
     bodies = args.bodies or (["runner", "chaser_0", "chaser_1"] if flight_day else None)
     try:
+        if args.seconds is not None:
+            check_positive("--seconds", args.seconds)
         twin = TelloTwin(n_drones=args.drones, state_port=args.state_port, arena=FLIGHT_ARENA,
                          positions=[list(h) for h in FLIGHT_HOMES] if flight_day else None, pose_port=args.pose_port,
                          bodies=bodies)

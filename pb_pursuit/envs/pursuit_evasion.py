@@ -338,6 +338,7 @@ class PursuitEvasionEnv(ParallelEnv):
     def close(self):
         self.sim.close()
         self._closed = True
+        self.agents = []  # `step` then says the env is closed (its check costs nothing on the common step)
 
     def _require_open(self) -> None:
         if self._closed:

@@ -12,14 +12,16 @@ Z_95 = 1.959963984540054  # the standard normal's 97.5% quantile
 
 def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float, float]:
     """The Wilson score interval of a success rate (95% by default): unlike the normal approximation it stays
-    inside [0, 1] and does not collapse to a point at 0 or all successes."""
+    inside [0, 1] and does not collapse to a point at 0 or all successes; its bound is exactly 0 with no success
+    and exactly 1 with no failure (where rounding would leave 1e-17 or 0.9999999999999999)."""
     if trials <= 0:
         raise ValueError(f"trials must be >= 1, got {trials}")
     rate = successes / trials
     denominator = 1 + z * z / trials
     centre = (rate + z * z / (2 * trials)) / denominator
     half = z * math.sqrt(rate * (1 - rate) / trials + z * z / (4 * trials * trials)) / denominator
-    return max(0.0, centre - half), min(1.0, centre + half)
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    return low, 1.0 if successes == trials else min(1.0, centre + half)
 
 
 def summarise(rows: list[dict]) -> dict:

@@ -27,7 +27,7 @@ from pb_pursuit.sysid.measure import measure_response, yaw_of
 
 log = logging.getLogger(__name__)
 
-POOR_FIT = 0.8  # R2 below which calibrate warns that the axis is not first-order-plus-dead-time
+POOR_FIT = 0.8  # R2 below which calibrate warns that the axis is not first-order-plus-dead-time (below 0: refused)
 REPLAY_TOLERANCE = 0.01  # replay vs log mismatch of gain and tau that ends the loop: below what mocap noise leaves
 REPLAY_ITERATIONS = 5
 REPLAY_HZ = 240  # the replay changes commands at every physics substep, so their timing is kept to 4 ms
@@ -52,6 +52,12 @@ def calibrate(flight: FlightLog, drone: str | None = None, urdf: str | Path | No
         progress()
     groups = {g: [a for a in axes if a in fits] for g, axes in GROUPS.items()}
     groups = {g: axes for g, axes in groups.items() if axes}
+    unrelated = {name: fit.r2 for name, fit in fits.items() if fit.r2 < 0.0}
+    if unrelated:
+        raise ValueError(f"the logged motion does not follow the logged commands on {sorted(unrelated)} (the model "
+                         f"fits worse than a constant: R2 {', '.join(f'{r2:.3g}' for r2 in unrelated.values())}); "
+                         f"check that the log's poses are this drone's (its mocap body, the drone column), in the "
+                         f"world frame with Z up, and its commands in the body frame")
     for name, fit in fits.items():
         if fit.r2 < POOR_FIT:
             log.warning("axis %s: the first-order-plus-dead-time model explains only R2 = %.2f of the response",

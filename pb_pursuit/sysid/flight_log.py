@@ -187,7 +187,7 @@ def _read_rows(path: Path) -> list:
     with open(path, newline="", encoding="utf-8-sig") as handle:
         reader = csv.reader(handle)
         header = next(reader, None)
-        if header is None:
+        if header is None or not any(name.strip() for name in header):  # no line, or a blank first one
             raise ValueError(f"flight log {path} is empty (expected the header {','.join(COLUMNS)})")
         header = [name.strip() for name in header]
         missing = [name for name in COLUMNS if name not in header]

@@ -72,6 +72,16 @@ def test_recorded_episodes_replay_to_the_same_ends():
         env.close()
 
 
+def test_the_help_lists_every_subcommand(capsys):
+    from pb_pursuit import cli
+
+    with pytest.raises(SystemExit) as done:
+        main(["--help"])
+    assert done.value.code == 0
+    shown = " ".join(capsys.readouterr().out.split())
+    assert all(name in shown for name in cli.SUBCOMMANDS) and "95% interval" in shown
+
+
 def test_the_command_line_offers_what_the_library_accepts():
     from pb_pursuit import cli, game
     from pb_pursuit.common.vocabulary import PHYSICS

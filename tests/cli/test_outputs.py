@@ -20,6 +20,15 @@ def test_calibrate_refuses_to_write_its_json_over_the_flight_log(tmp_path, capsy
     assert log.read_text() == "t,drone\n" and not (tmp_path / "cal").exists()
 
 
+def test_eval_refuses_to_write_its_json_over_a_policy_it_flies(tmp_path, capsys):
+    policy = tmp_path / "runner.onnx"
+    policy.write_bytes(b"keep me")
+    for spec in (str(policy), f"mlagents:{policy}"):
+        assert main(["eval", "--runner", spec, "--chasers", "pid", "--episodes", "2", "--json", str(policy)]) == 2
+        assert "is the input" in " ".join(capsys.readouterr().err.split())
+        assert policy.read_bytes() == b"keep me"
+
+
 def test_calibrate_refuses_a_json_that_is_its_own_yaml(tmp_path, capsys):
     log = tmp_path / "flight.csv"
     log.write_text("t,drone\n")
@@ -35,6 +44,9 @@ def test_calibrate_refuses_a_json_that_is_its_own_yaml(tmp_path, capsys):
     ["view", "--video", "{tmp}"],
     ["eval", "--runner", "apf", "--chasers", "pid", "--json", "{tmp}"],
     ["released", "--json", "{blocker}/rows.json"],
+    ["train", "--config", "smoke", "--out", "{blocker}"],
+    ["train", "--config", "smoke", "--out", "{blocker}/run"],
+    ["ship", "{tmp}", "ams", "--out", "{blocker}"],
 ])
 def test_outputs_under_a_file_or_onto_a_folder_are_refused_before_the_work(tmp_path, blocker, capsys, argv):
     argv = [a.format(blocker=blocker, tmp=tmp_path) for a in argv]

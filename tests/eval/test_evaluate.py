@@ -23,6 +23,11 @@ def test_wilson_interval(successes, trials, low, high):
     assert wilson_interval(successes, trials) == pytest.approx((low, high), abs=5e-5)
 
 
+def test_the_wilson_bounds_are_exact_at_no_success_and_no_failure():
+    assert [wilson_interval(0, n)[0] for n in (1, 10, 500, 7919)] == [0.0] * 4  # 500: 4e-19 by rounding
+    assert [wilson_interval(n, n)[1] for n in (1, 10, 500, 7919)] == [1.0] * 4
+
+
 def test_the_same_episodes_with_one_worker_two_workers_and_ray():
     # 12 episodes: batches of 5 go to both workers, and a worker flies a third batch on a game it already used
     settings = dict(runner="apf", chasers="random", episodes=12, seed=40, max_steps=120)

@@ -279,6 +279,11 @@ def test_stepping_outside_an_episode_and_after_close_is_refused(make_game):
     for call in (lambda: env.step({"runner": np.zeros(4)}), lambda: env.reset(seed=1), env.render):
         with pytest.raises(RuntimeError, match="the env is closed"):
             call()
+    env = make_game(n_chasers=2)
+    env.reset(seed=0)
+    env.close()  # in the middle of an episode
+    with pytest.raises(RuntimeError, match="the env is closed"):
+        env.step({agent: np.zeros(4) for agent in env.possible_agents})
 
 
 def test_yaw_frames_need_the_yaws():

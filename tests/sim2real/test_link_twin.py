@@ -400,6 +400,16 @@ def test_a_drone_on_its_side_is_set_upright_only_when_every_drone_is_down():
         twin.close()
 
 
+def test_the_twin_command_serves_the_bodies_it_is_given(capsys):
+    from pb_pursuit.cli import main
+
+    ports = ["--state-port", str(free_port()), "--pose-port", str(free_port())]
+    assert main(["twin", "--drones", "1", "--bodies", "solo", "--seconds", "0.3", *ports]) == 0
+    assert "body solo" in capsys.readouterr().out
+    assert main(["twin", "--drones", "1", "--seconds", "-1", *ports]) == 2
+    assert "--seconds must be a finite number > 0" in capsys.readouterr().err
+
+
 def test_a_second_twin_on_the_same_addresses_is_refused_naming_the_address():
     with TelloTwin(n_drones=2) as twin:
         with pytest.raises(OSError, match=f"cannot serve drone 0 at {twin.addresses[1]}:8889"):

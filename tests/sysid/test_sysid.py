@@ -160,9 +160,10 @@ def test_missing_columns_empty_files_and_ambiguous_drones_are_refused(tmp_path):
     path.write_text("\n".join(",".join(c for i, c in enumerate(l.split(",")) if i not in drop) for l in lines))
     with pytest.raises(ValueError, match=r"lacks the column\(s\) cmd_vz, qw"):
         flight_log.read_log(path)
-    path.write_text("")
-    with pytest.raises(ValueError, match="is empty"):
-        flight_log.read_log(path)
+    for empty in ("", "\n", " ,\n"):
+        path.write_text(empty)
+        with pytest.raises(ValueError, match="is empty"):
+            flight_log.read_log(path)
     with pytest.raises(ValueError, match="does not exist"):
         flight_log.read_log(tmp_path / "nope.csv")
     a, b = _small_log(drone="a"), _small_log(drone="b")
@@ -377,6 +378,19 @@ def test_cli_calibrate_reports_a_bad_log(tmp_path, capsys):
     path.write_text("t,drone\n0,1\n")
     assert main(["calibrate", str(path), "--out", str(tmp_path / "cal")]) == 2
     assert "lacks the column(s)" in " ".join(capsys.readouterr().err.split())
+    assert not (tmp_path / "cal").exists()
+
+
+def test_a_log_whose_motion_does_not_follow_its_commands_is_refused(tmp_path, capsys):
+    """Steps forward and back while the drone drifts on at 0.5 m/s: no first-order response explains it."""
+    t = np.arange(0, 4, 1 / 48)
+    cmd = np.column_stack([0.5 * np.sign(np.sin(t)), np.zeros((len(t), 3))])
+    pos = np.column_stack([0.5 * t, np.zeros_like(t), np.ones_like(t)])
+    path = tmp_path / "flight.csv"
+    flight_log.write_log(path, flight_log.make_log(t, flight_log.rc_from_velocity(cmd, vmax=1.0, yaw_rate_max=1.75),
+                                                   cmd, pos, np.tile([0, 0, 0, 1.0], (len(t), 1))))
+    assert main(["calibrate", str(path), "--out", str(tmp_path / "cal")]) == 2
+    assert "does not follow the logged commands on ['forward']" in " ".join(capsys.readouterr().err.split())
     assert not (tmp_path / "cal").exists()
 
 
