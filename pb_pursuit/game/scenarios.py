@@ -57,7 +57,8 @@ PAPER_TEST_NOISE = 0.2
 
 def paper_test_spawn(rng: np.random.Generator, config: GameConfig) -> Spawn:
     """The paper's fixed test: target and runner fixed (runner plus noise in a 0.2 m ball, kept at least
-    spawn_clearance / 2 above the floor), chasers random as in `random_spawn`."""
+    spawn_clearance / 2 above the floor), chasers random as in `random_spawn`: each redrawn until it is
+    ``spawn_separation`` from the runner, the target and every other chaser."""
     direction = rng.normal(size=3)
     noise = direction / np.linalg.norm(direction) * PAPER_TEST_NOISE * rng.uniform() ** (1 / 3)
     runner = PAPER_TEST_RUNNER + PAPER_TEST_SHIFT + noise
@@ -67,9 +68,13 @@ def paper_test_spawn(rng: np.random.Generator, config: GameConfig) -> Spawn:
     chasers = base.chasers.copy()
     for k in range(len(chasers)):
         for _ in range(1000):
-            if min(np.linalg.norm(chasers[k] - runner), np.linalg.norm(chasers[k] - target)) >= config.spawn_separation:
+            others = np.vstack([runner, target, np.delete(chasers, k, axis=0)])
+            if np.linalg.norm(others - chasers[k], axis=1).min() >= config.spawn_separation:
                 break
             chasers[k] = random_spawn(rng, dataclasses.replace(config, n_chasers=0)).runner
+        else:
+            raise ValueError(f"cannot place chaser {k} {config.spawn_separation} m from the paper test's runner, "
+                             f"its target and the other chasers; lower spawn_separation or n_chasers")
     return Spawn(target, runner, chasers, base.yaws)
 
 

@@ -241,6 +241,20 @@ def test_paper_test_geometry_is_inside_the_room():
     assert cfg.arena.contains(spawn.target, 0.1) and cfg.arena.contains(spawn.runner, 0.1)
 
 
+@pytest.mark.parametrize("n_chasers", [2, 3, 4])
+def test_paper_test_chasers_start_spawn_separation_apart_from_everything(n_chasers):
+    """A chaser redrawn away from the runner or the target was not checked against its teammates: with three
+    chasers, seed 10707 put two of them 0.08 m apart, and both crashed on the first step."""
+    cfg = game.GameConfig(n_chasers=n_chasers)
+    closest = np.inf
+    for seed in [10707] + list(range(2000)):
+        spawn = game.paper_test_spawn(np.random.default_rng(seed), cfg)
+        points = np.vstack([spawn.runner, spawn.target, spawn.chasers])
+        gaps = np.linalg.norm(points[:, None] - points[None], axis=-1)[2:] + np.eye(len(points))[2:] * 1e9
+        closest = min(closest, gaps.min())
+    assert closest >= cfg.spawn_separation
+
+
 def test_bad_actions_name_the_agent_and_change_nothing(make_game):
     env = make_game(n_chasers=2)
     env.reset(seed=0)
