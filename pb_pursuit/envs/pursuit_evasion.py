@@ -36,12 +36,12 @@ or a teammate: it then leaves the game), -C2 each time it comes closer than d_ep
 Heaviside term reads, which makes a chaser's crash cost up to -10^6 for crashing not to pay). With
 ``crash_cost="remaining"`` (the default) a crash also costs what staying in could still have cost (the
 remaining step penalties, and per step the most too-close penalties left), the runner's timeout term is held
-at >= -C2 and the chasers pay
-their remaining step penalties when the runner reaches, so that crashing never pays; ``crash_cost="paper"``
-is the literal rule, under which a learner is paid to crash early. ``chaser_existential="at_capture"`` pays the
-chasers' existential penalty as one sum instead: nothing per step, and a capture also earns w1/T_max per step
-it saved (every chaser return is its per-step return plus w1). See `pb_pursuit.game.referee` for why each
-open case was decided so.
+at >= -C2 and the chasers pay their remaining step penalties when the runner reaches, so that crashing never
+pays; ``crash_cost="paper"`` is the literal rule, under which a learner is paid to crash early.
+``chaser_existential="at_capture"`` pays the chasers' existential penalty as one sum instead: nothing per step,
+and a capture also earns w1/T_max per step it saved, to the chasers still in the game (with
+``crash_cost="remaining"``, every chaser return is its per-step return plus w1). See `pb_pursuit.game.referee`
+for why each open case was decided so.
 
 ## Starting state
 Scenario "random": target, runner and chasers uniform in the room, at least ``spawn_clearance`` (0.4 m) from

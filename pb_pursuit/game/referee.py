@@ -30,8 +30,11 @@ drones would cost more. Decisions the paper leaves open, taken here and tested i
   tests/game/test_referee.py enumerates them.
 - ``chaser_existential="at_capture"`` pays the chasers' existential penalty as one sum at the end instead of
   -w1/T_max every step: nothing per step, and a capture (or a runner driven into a wall) also earns the step
-  penalties the episode no longer needs, w1/T_max per remaining step. Every chaser return is then its
-  per-step return plus w1, whatever happens: the same task. Why: per step, a chaser's return also hangs on
+  penalties the episode no longer needs, w1/T_max per remaining step, to the chasers still in the game (one
+  that crashed capturing shares the C1, not the saved steps: under the per-step penalty its crash paid for
+  them). Every chaser return is then its per-step return plus w1, whatever happens (with
+  ``crash_cost="remaining"``; under the literal rule a crash or a reach leaves the per-step return short of
+  the penalties it skipped): the same task. Why: per step, a chaser's return also hangs on
   when the runner reaches its target (charged the remaining penalties then, or paid to let it reach early
   under the literal rule), which a chaser cannot see; paid at a capture, that part of the return is gone.
   ``"per_step"`` is the paper's.
@@ -142,8 +145,9 @@ class Referee:
                 rewards[1:][active[1:]] += remaining * cfg.step_penalty  # they would still have paid
         elif outcome in ("captured", "runner_crash"):
             rewards[0] -= cfg.c2 - (remaining * cfg.step_penalty if charges_remaining else 0.0)
-            saved = 0.0 if self._chasers_per_step else -remaining * cfg.step_penalty
-            rewards[1:][in_game[1:]] += cfg.c1 + saved
+            rewards[1:][in_game[1:]] += cfg.c1
+            if not self._chasers_per_step:  # the steps saved, to those still in: a crash did not pay for them
+                rewards[1:][active[1:]] -= remaining * cfg.step_penalty
         elif outcome == "timeout":
             progress = cfg.c1 * (1.0 - np.linalg.norm(self.target - pos[0]) / self.start_distance)
             rewards[0] += max(progress, -cfg.c2) if charges_remaining else progress

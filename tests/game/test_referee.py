@@ -16,7 +16,8 @@ NEAR, FAR = np.array([0.3, 2, 1]), np.array([2.0, 2, 1])  # where chaser_1 is: w
 
 def chaser_return(config, close, ending, at):
     """chaser_0's return over steps 1..at, chaser_1 near it on the steps where ``close`` says so, the episode
-    ending at step ``at`` by ``ending`` ("crash": chaser_0 hits a wall; "timeout" needs at == T)."""
+    ending at step ``at`` by ``ending`` ("crash": chaser_0 hits a wall; "crash capturing": it touches the
+    runner and a wall in the same step; "timeout" needs at == T)."""
     referee = Referee(config)
     referee.start(RUNNER, TARGET)
     total = 0.0
@@ -24,8 +25,8 @@ def chaser_return(config, close, ending, at):
         pos = np.array([RUNNER, CHASER_0, NEAR if close[step - 1] else FAR])
         contacts = []
         if step == at:
-            contacts = {"crash": [(1, "wall")], "captured": [(0, 2)], "reached": [(0, "target")],
-                        "runner_crash": [(0, "floor")], "timeout": []}[ending]
+            contacts = {"crash": [(1, "wall")], "crash capturing": [(0, 1), (1, "wall")], "captured": [(0, 2)],
+                        "reached": [(0, "target")], "runner_crash": [(0, "floor")], "timeout": []}[ending]
         result = referee.judge(contacts, pos, step)
         total += result.rewards[1]
         if result.outcome is not None or 1 in result.crashed:
@@ -91,12 +92,12 @@ def test_the_chasers_existential_penalty_at_capture_is_the_same_task_shifted_by_
     at_capture = dataclasses.replace(per_step, chaser_existential="at_capture")
     compared = 0
     for close in itertools.product((False, True), repeat=T):
-        for ending, at in [("timeout", T)] + [(e, at) for e in ("crash", "captured", "reached", "runner_crash")
-                                              for at in range(1, T + 1)]:
+        for ending, at in [("timeout", T)] + [(e, at) for e in ("crash", "crash capturing", "captured", "reached",
+                                                                "runner_crash") for at in range(1, T + 1)]:
             shifted = chaser_return(at_capture, close, ending, at)
-            assert shifted == pytest.approx(chaser_return(per_step, close, ending, at) + per_step.w1)
+            assert shifted == pytest.approx(chaser_return(per_step, close, ending, at) + per_step.w1), (ending, at)
             compared += 1
-    assert compared == 2 ** T * (4 * T + 1)
+    assert compared == 2 ** T * (5 * T + 1)
     referee = Referee(at_capture)  # nothing is paid per step; a capture at step 2 earns the T - 2 steps it saved
     referee.start(RUNNER, TARGET)
     assert referee.judge([], np.array([RUNNER, CHASER_0, FAR]), 1).rewards[1] == 0.0
