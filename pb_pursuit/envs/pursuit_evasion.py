@@ -206,8 +206,9 @@ class PursuitEvasionEnv(ParallelEnv):
                         for agent, w, end in zip(self.possible_agents, widths, ends)}
 
     @property
-    def state(self):
-        """The simulator's state (`pb_pursuit.core.simulator.SimState`) after the last reset or step."""
+    def sim_state(self):
+        """The simulator's state (`pb_pursuit.core.simulator.SimState`) after the last reset or step. Not named
+        ``state``: PettingZoo's `state()` is a method (a global observation), which this env does not offer."""
         if self._state is None:
             self._state = self.sim.state
         return self._state
@@ -307,7 +308,7 @@ class PursuitEvasionEnv(ParallelEnv):
             if perturbations.gusty:
                 perturbations.advance_gusts(sim)
             if perturbations.keeps_history:
-                perturbations.after_step(self.state)
+                perturbations.after_step(self.sim_state)
             pos = sim.positions
             result = referee.judge(sim.contacts, pos, self._steps)
             total = result.rewards if total is None else total + result.rewards
@@ -391,7 +392,7 @@ class PursuitEvasionEnv(ParallelEnv):
         """The observation frames from the Simulator's true state, or from the perturbed view of it when
         observations are delayed or noisy; written to ``out`` (n, width) if given."""
         if self.perturbations.corrupts_observations:
-            pos, vel, yaws = self.perturbations.observe(self.state)
+            pos, vel, yaws = self.perturbations.observe(self.sim_state)
             return self._layout.frames(self.target, pos, vel, yaws, out=out)
         if out is None:
             out = np.empty((self.config.n_drones, self._layout.width))

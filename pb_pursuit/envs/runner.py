@@ -45,6 +45,7 @@ class RunnerEnv(gym.Env):
         if seed is not None:
             self._chasers.seed(seed)
         obs, infos = self.game.reset(seed=seed, options=options)
+        self.metadata["render_fps"] = self.game.metadata["render_fps"]  # a new action_repeat starts at a reset
         self._chasers.reset()
         return obs["runner"], infos["runner"]
 

@@ -9,7 +9,9 @@
 | action_jitter [s] | per episode and drone, the delay is drawn uniformly in action_delay +- action_jitter |
 | obs_delay [s] | observations show the world as it was this long ago (stale motion capture), interpolated |
 | drop_prob | each command is lost for each drone with this probability; the last one that arrived stays in |
-| | force, and before any command has arrived the drone hovers |
+| | force, and before any command has arrived the drone hovers. A command is sent every control step, so |
+| | with action_repeat k an action's k sends are lost together with probability drop_prob^k only, as a |
+| | flight loop that sends its sticks every tick loses them |
 | action_repeat | the policy acts every k control steps (a policy rate of ctrl_hz / k); each env step flies k |
 | | control steps |
 

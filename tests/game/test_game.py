@@ -139,7 +139,9 @@ def test_the_default_frame_is_each_drones_own_and_a_world_frame_must_show_the_he
             pursuit_evasion_v0.parallel_env(**bad)
     env = make_game(n_chasers=1, frame="world", yaw_spawn="zero", action_dim=3)
     env.reset(seed=4)
-    assert np.abs(env.state.rpy[:, 2]).max() < 1e-9  # every drone starts facing +x: world and yaw frame agree
+    assert np.abs(env.sim_state.rpy[:, 2]).max() < 1e-9  # every drone starts facing +x: world and yaw frame agree
+    with pytest.raises(NotImplementedError):  # PettingZoo's state() is a method this env does not offer, not a
+        env.state()                            # SimState to call
 
 
 def test_yaw_frame_history_and_velocity_options(make_game):
@@ -159,7 +161,7 @@ def test_each_observation_stacks_the_true_frames_of_the_last_steps(make_game):
     rng = np.random.default_rng(0)
     truth, shown = [], []
     for _ in range(6):
-        state = env.state
+        state = env.sim_state
         truth.append(layout.frames(env.target, state.pos, state.vel, state.rpy[:, 2]))
         frames = np.stack(([truth[0]] * 2 + truth)[-3:], axis=1)  # (n, 3 frames, width), the first repeated
         for k, agent in enumerate(env.possible_agents):

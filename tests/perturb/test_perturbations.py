@@ -218,6 +218,21 @@ def test_new_settings_wait_for_the_next_reset(make_game):
     assert env.metadata["render_fps"] == 24
 
 
+def test_the_runner_envs_frame_rate_follows_a_new_action_repeat():
+    import gymnasium as gym
+
+    import pb_pursuit  # noqa: F401  (registers the envs)
+
+    env = gym.make("pb_pursuit/RunnerNav-v0")
+    try:
+        latency_injection(env, {"action_repeat": 4})
+        assert env.metadata["render_fps"] == 48  # the episode under way (none yet) keeps its rate
+        env.reset(seed=0)
+        assert env.metadata["render_fps"] == env.unwrapped.metadata["render_fps"] == 12  # a video plays at 1x
+    finally:
+        env.close()
+
+
 def test_a_drawn_vmax_is_the_speed_of_a_full_action(make_game):
     speeds = []
     for vmax in (0.5, 1.5):
@@ -250,7 +265,7 @@ def test_a_chaser_crashing_inside_an_action_repeat_leaves_the_game(make_game):
             break
     assert terminations["chaser_0"] and not terminations["runner"]
     assert rewards["chaser_0"] <= -env.config.c2 and env.agents == ["runner", "chaser_1"]
-    assert env.state.t == pytest.approx(env._steps / 48)
+    assert env.sim_state.t == pytest.approx(env._steps / 48)
 
 
 def test_a_rejected_action_draws_nothing(make_game):
