@@ -54,6 +54,7 @@ class ArenaBatch:
                     step_actions[agent] = actions[a, i]
             obs, rew, terms, _, step_infos = env.step(step_actions)
             ended = not env.agents
+            outcome = step_infos["runner"]["outcome"] if ended else None
             for i, agent in enumerate(self.chasers):
                 info = infos[a][i]
                 if agent in rew:
@@ -61,12 +62,12 @@ class ArenaBatch:
                     self._obs[a, i] = obs[agent]
                     if "params" in step_infos[agent]:
                         info["params"] = step_infos[agent]["params"]
-                    if terms[agent] and not ended:  # crashed alone: black death from now on
+                    if terms[agent] and outcome in (None, "timeout"):  # it crashed (a timeout terminates no other)
                         self._alive[a, i] = False
-                        self._obs[a, i] = 0.0
+                        if not ended:  # black death from now on
+                            self._obs[a, i] = 0.0
                 info["alive"] = bool(self._alive[a, i])
                 if ended:
-                    outcome = step_infos["runner"]["outcome"]
                     info["terminal_observation"] = self._obs[a, i].copy()
                     info["outcome"] = outcome
                     # a chaser that crashed out earlier has no future to bootstrap at a timeout

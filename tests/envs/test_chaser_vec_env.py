@@ -117,6 +117,26 @@ def test_at_a_timeout_only_the_chasers_still_flying_are_bootstrapped(make_venv):
     assert dones.all() and infos[0]["outcome"] == infos[1]["outcome"] == "timeout"
     assert not infos[0]["alive"] and infos[0]["TimeLimit.truncated"] is False
     assert infos[1]["alive"] and infos[1]["TimeLimit.truncated"] is True
+    crash_step = _crash_step(make_venv, action)
+    # crashing on the timeout step itself: terminated, not bootstrapped
+    venv = make_venv(n_arenas=1, n_chasers=2, runner_policy="straight", scenario=_chaser_0_by_the_wall, seed=1,
+                     max_steps=crash_step)
+    venv.reset()
+    for _ in range(crash_step):
+        _, _, dones, infos = venv.step(action)
+    assert dones.all() and infos[0]["outcome"] == "timeout"
+    assert not infos[0]["alive"] and infos[0]["TimeLimit.truncated"] is False
+    assert infos[1]["alive"] and infos[1]["TimeLimit.truncated"] is True
+
+
+def _crash_step(make_venv, action) -> int:
+    """The step on which chaser_0, flown into the wall by ``action``, crashes."""
+    venv = make_venv(n_arenas=1, n_chasers=2, runner_policy="straight", scenario=_chaser_0_by_the_wall, seed=1)
+    venv.reset()
+    for step in range(1, 50):
+        if not venv.step(action)[3][0]["alive"]:
+            return step
+    raise AssertionError("chaser_0 never reached the wall")
 
 
 def test_same_seed_same_episodes_with_any_number_of_workers(make_venv):
