@@ -1,10 +1,12 @@
-"""atomic_write: a target is replaced whole or left as it was, and no temporary file outlives its block."""
+"""atomic_write: a target is replaced whole or left as it was, on the disk before its name moves, and no temporary
+file outlives its block; a folder appears with all its files or not at all."""
 import json
+import os
 import threading
 
 import pytest
 
-from pb_pursuit.common.atomic_write import atomic_path, write_bytes, write_json, write_text
+from pb_pursuit.common.atomic_write import atomic_folder, atomic_path, write_bytes, write_json, write_text
 
 
 def names(folder):
@@ -153,3 +155,83 @@ def test_a_killed_writers_temporary_is_removed_by_the_next_write(tmp_path):
         assert live.exists()
     assert not orphan.exists() and target.read_text() == "x"  # the outer writer renamed last
     assert names(tmp_path) == ["frame.png"]
+
+
+def _record_syncs(monkeypatch, events):
+    """Record each fsync (by the inode it flushed) and each rename, in order."""
+    fsync, replace, rename = os.fsync, os.replace, os.rename
+
+    def spied_fsync(fd):
+        events.append(("fsync", os.fstat(fd).st_ino))
+        fsync(fd)
+
+    def spied_rename(real, name):
+        def move(source, destination):
+            events.append((name, os.stat(source).st_ino))
+            real(source, destination)
+        return move
+
+    monkeypatch.setattr(os, "fsync", spied_fsync)
+    monkeypatch.setattr(os, "replace", spied_rename(replace, "replace"))
+    monkeypatch.setattr(os, "rename", spied_rename(rename, "rename"))
+
+
+def test_a_write_is_on_the_disk_before_its_rename_and_the_rename_after_it(tmp_path, monkeypatch):
+    target = tmp_path / "progress.json"
+    target.write_text("old")
+    events = []
+    _record_syncs(monkeypatch, events)
+    write_json(target, {"steps": 512})
+    written, folder = target.stat().st_ino, tmp_path.stat().st_ino
+    assert events == [("fsync", written), ("replace", written), ("fsync", folder)]
+
+
+def test_a_folder_appears_with_all_its_files_or_not_at_all(tmp_path):
+    target = tmp_path / "checkpoint" / "3"
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_folder(target) as folder:
+            write_bytes(folder / "model.zip", b"model")
+            assert not target.exists()  # nothing under the real name while it is written
+            raise KeyboardInterrupt  # before progress.json
+    assert names(target.parent) == []
+    with atomic_folder(target) as folder:
+        write_bytes(folder / "model.zip", b"model")
+        write_json(folder / "progress.json", {"steps": 512})
+    assert names(target) == ["model.zip", "progress.json"] and names(target.parent) == ["3"]
+    assert target.stat().st_mode == (tmp_path / "checkpoint").stat().st_mode  # a plainly made folder's mode
+    with pytest.raises(FileExistsError, match="3 exists"):
+        with atomic_folder(target) as folder:
+            write_bytes(folder / "model.zip", b"other")
+    assert (target / "model.zip").read_bytes() == b"model" and names(target.parent) == ["3"]
+
+
+def test_a_folder_is_on_the_disk_before_its_rename_and_the_rename_after_it(tmp_path, monkeypatch):
+    target = tmp_path / "best-512"
+    events = []
+    _record_syncs(monkeypatch, events)
+    with atomic_folder(target) as folder:
+        write_bytes(folder / "score.json", b"{}")
+        events.clear()  # the file's own flushes: the test above
+    assert events == [("fsync", target.stat().st_ino), ("rename", target.stat().st_ino),
+                      ("fsync", tmp_path.stat().st_ino)]
+
+
+def test_a_killed_writers_temporary_folder_is_removed_by_the_next_write(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    target = tmp_path / "7"
+    script = ("import sys, time\nfrom pb_pursuit.common.atomic_write import atomic_folder\n"
+              "with atomic_folder(sys.argv[1]) as t:\n    (t / 'model.zip').write_bytes(b'half')\n"
+              "    print(t, flush=True)\n    time.sleep(60)\n")
+    child = subprocess.Popen([sys.executable, "-c", script, str(target)], stdout=subprocess.PIPE, text=True)
+    orphan = Path(child.stdout.readline().strip())
+    os.kill(child.pid, signal.SIGKILL)
+    child.wait()
+    child.stdout.close()
+    assert orphan.is_dir() and orphan.name.startswith(f"7.{child.pid}-") and not target.exists()
+    with atomic_folder(target) as folder:
+        write_bytes(folder / "model.zip", b"whole")
+    assert names(tmp_path) == ["7"] and (target / "model.zip").read_bytes() == b"whole"
