@@ -335,17 +335,16 @@ class SB3Policy(FilePolicy):
     refused for another role or game, and normalises what it is shown. A plain SB3 zip records its spaces only:
     ``frame`` (default "yaw"), ``velocities`` (False) and ``history`` (1) say which options it was trained
     with. The model is rebuilt from the zip's policy class and weights, so any SB3 algorithm (PPO, A2C, SAC,
-    TD3) loads without naming it.
+    TD3) loads without naming it, and nothing in the zip is unpickled (`pb_pursuit.policies.sb3_zip`): a .zip
+    from anywhere runs no code of its author's.
     """
 
     def __init__(self, path, role: str, n_chasers: int, act_dim: int, frame: str | None = None,
                  velocities: bool | None = None, history: int | None = None):
-        from stable_baselines3.common.save_util import load_from_zip_file
+        from pb_pursuit.policies.sb3_zip import read_sb3_zip
 
         stored = read_sb3_contract(path)
-        data, params, _ = load_from_zip_file(path, device="cpu", print_system_info=False)
-        if not data or "policy_class" not in data or "policy" not in (params or {}):
-            raise ValueError(f"{path} is not a stable-baselines3 model (no policy class or weights in the zip)")
+        data, weights = read_sb3_zip(path)  # nothing in the zip is unpickled
         obs_dim, model_act_dim = _sb3_widths(data["observation_space"], data["action_space"])
         given = {"frame": frame, "velocities": velocities, "history": history}
         self.normalization = None
@@ -369,7 +368,10 @@ class SB3Policy(FilePolicy):
         if "use_sde" in inspect.signature(policy_class).parameters:  # on-policy algorithms pass it apart
             kwargs.setdefault("use_sde", data.get("use_sde", False))
         self.policy = policy_class(data["observation_space"], data["action_space"], lambda _: 0.0, **kwargs)
-        self.policy.load_state_dict(params["policy"])
+        try:
+            self.policy.load_state_dict(weights)
+        except RuntimeError as exc:
+            raise ValueError(f"{path}: its weights do not fit its policy ({str(exc)[:200]})") from None
         self.policy.set_training_mode(False)
 
     def act(self, obs_batch) -> np.ndarray:

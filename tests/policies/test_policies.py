@@ -118,6 +118,76 @@ def test_onnx_without_metadata_or_with_a_wrong_width_raises(trained):
         good.act(np.zeros((2, 6)))
 
 
+class _Planted:
+    """Unpickled, it leaves a file behind: what a hostile .zip would do instead."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def _rewritten_zip(source, target, edit):
+    """A copy of the SB3 zip ``source`` whose data entry ``edit(data)`` has changed."""
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(source) as original, zipfile.ZipFile(target, "w") as copy:
+        for name in original.namelist():
+            content = original.read(name)
+            if name == "data":
+                data = json.loads(content)
+                edit(data)
+                content = json.dumps(data).encode()
+            copy.writestr(name, content)
+    return target
+
+
+def test_a_zip_is_loaded_without_unpickling_anything_in_it(trained, tmp_path):
+    import base64
+
+    import cloudpickle
+
+    marker = tmp_path / "unpickled"
+    planted = base64.b64encode(cloudpickle.dumps(_Planted(marker))).decode()
+
+    def plant(data):  # every serialized object of the zip replaced by the payload; the descriptions kept
+        for entry in data.values():
+            if isinstance(entry, dict) and ":serialized:" in entry:
+                entry[":serialized:"] = planted
+
+    hostile = _rewritten_zip(trained["zip"], tmp_path / "hostile.zip", plant)
+    pi = policies.load(hostile, role="runner", n_chasers=0)
+    assert not marker.exists()
+    expected, _ = trained["model"].predict(trained["obs"], deterministic=True)
+    assert np.abs(pi.act(trained["obs"]) - expected).max() < 1e-6  # rebuilt from the descriptions, the same model
+
+    def rename(data):  # a policy class this loader does not know
+        data["policy_class"] = {k: v.replace("ActorCriticPolicy.", "Planted.") if isinstance(v, str) else v
+                                for k, v in data["policy_class"].items()}
+
+    with pytest.raises(ValueError, match="not one this loader rebuilds.*export the model to ONNX"):
+        policies.load(_rewritten_zip(trained["zip"], tmp_path / "other.zip", rename), role="runner", n_chasers=0)
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("algorithm", ["A2C", "SAC", "TD3"])
+def test_zips_of_the_other_sb3_algorithms_load_as_their_own_policy(algorithm, tmp_path):
+    import stable_baselines3
+    import torch
+
+    env = gym.make("pb_pursuit/RunnerNav-v0", max_steps=20)
+    model = getattr(stable_baselines3, algorithm)("MlpPolicy", env, seed=0, device="cpu",
+                                                  policy_kwargs={"net_arch": [16, 16], "activation_fn": torch.nn.Tanh})
+    model.save(tmp_path / "model.zip")
+    obs = np.array([env.observation_space.sample() for _ in range(16)])
+    env.close()
+    pi = policies.load(tmp_path / "model.zip", role="runner", n_chasers=0)
+    expected, _ = model.predict(obs, deterministic=True)
+    assert np.abs(pi.act(obs) - expected).max() < 1e-6
+
+
 def test_zip_space_mismatch_raises(trained):
     with pytest.raises(ValueError, match="obs_dim 3 does not match a runner with 2 chaser"):
         policies.load(trained["zip"], role="runner", n_chasers=2)
