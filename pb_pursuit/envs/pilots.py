@@ -112,8 +112,9 @@ class Pilot:
 
     @contextlib.contextmanager
     def _random_stream_kept(self):
-        """The policy's random stream (if it has one) as it was before the block."""
-        rng = getattr(self.policy, "rng", None)
+        """The random stream the policy draws from (this pilot's once seeded, else the policy's own) as it was
+        before the block."""
+        rng = self.rng if self.rng is not None and hasattr(self.policy, "rng") else getattr(self.policy, "rng", None)
         kept = None if rng is None else rng.bit_generator.state
         try:
             yield

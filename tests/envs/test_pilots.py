@@ -93,6 +93,8 @@ def test_a_primed_pilot_flies_as_one_that_was_not():
     try:
         env.reset(seed=1)
         primed, fresh = (Pilot(NoisyRecorder(), env, "chaser") for _ in range(2))
+        for pilot in (primed, fresh):  # seeded first, as the eval harness and the flight day seed theirs
+            pilot.seed(7)
         far = np.array([[2.0, 2.0, 2.5], [-2.0, -2.0, 0.5], [1.0, -1.0, 1.0]])
         primed.prime(["chaser_0", "chaser_1"], np.zeros(3), far, np.ones((3, 3)), np.full(3, 0.7))
         assert len(primed.policy.seen) == 1 and primed.last_observations.size == 0
