@@ -67,11 +67,19 @@ def check_outputs(args, outputs: dict | None = None, inputs: tuple = ()) -> None
         written[resolved] = what
 
 
-def policy_files(*specs: str) -> tuple:
-    """The files among policy specs (a ``.onnx`` or ``.zip`` path, ``mlagents:PATH``), which no output may
-    overwrite; built-in and shipped names are not files."""
-    paths = (spec.split(":", 1)[1] if spec.startswith("mlagents:") else spec for spec in specs)
-    return tuple(path for path in paths if Path(path).is_file())
+def policy_files(runner: str, chasers: str) -> tuple:
+    """The files the runner's and the chasers' policy specs name (a path, ``mlagents:PATH``, a shipped policy,
+    ``released``), which no output may overwrite; a spec that names no file (a built-in, or a bad one, which
+    the command refuses later) adds nothing."""
+    from pb_pursuit.eval.specs import policy_spec
+
+    files = []
+    for spec, role in ((runner, "runner"), (chasers, "chaser")):
+        try:
+            files.append(policy_spec(spec, role))
+        except (ValueError, FileNotFoundError):
+            continue
+    return tuple(path for path in files if Path(path).is_file())
 
 
 def add_json_option(parser, what: str) -> None:

@@ -34,9 +34,9 @@ class EpisodeWorker:
             cfg = self.env.config
             self.runner = Pilot(resolve_policy(policy_spec(job.runner, "runner"), cfg, "runner"), self.env, "runner")
             self.chasers = None
+            chasers = policy_spec(job.chasers, "chaser")  # checked even with no chaser to fly it
             if job.n_chasers:
-                self.chasers = Pilot(resolve_policy(policy_spec(job.chasers, "chaser"), cfg, "chaser"), self.env,
-                                     "chaser")
+                self.chasers = Pilot(resolve_policy(chasers, cfg, "chaser"), self.env, "chaser")
         except Exception:
             self.env.close()
             raise

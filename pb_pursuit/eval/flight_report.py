@@ -49,9 +49,9 @@ def read_episodes(paths) -> list[dict]:
                     continue
                 try:
                     rows.append({**row, **geometry(row["starts"]), "source": str(path)})
-                except (KeyError, TypeError, ValueError) as exc:
+                except (KeyError, IndexError, TypeError, ValueError) as exc:
                     raise ValueError(f"{where}: episode {row.get('seed')!r} has no usable start positions "
-                                     f"(written before they were recorded?): {exc}") from None
+                                     f"(written before they were recorded, or without chasers?): {exc}") from None
     return rows
 
 

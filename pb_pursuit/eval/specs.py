@@ -35,7 +35,12 @@ def policy_spec(spec: str, role: str) -> str:
         raise FileNotFoundError(f"policy file {path} does not exist")
     if spec.startswith(MLAGENTS_PREFIX):
         import onnx
+        from google.protobuf.message import DecodeError
 
-        if not is_ml_agents(onnx.load(path)):
+        try:
+            model = onnx.load(path)
+        except (DecodeError, RuntimeError) as exc:
+            raise ValueError(f"{path} is not a readable ONNX model: {str(exc)[:200]}") from None
+        if not is_ml_agents(model):
             raise ValueError(f"{path} is not an ML-Agents export (no input obs_0 and output continuous_actions)")
     return str(path)

@@ -357,7 +357,7 @@ class SB3Policy(FilePolicy):
         else:
             try:
                 contract = check_contract(role, n_chasers, model_act_dim, frame or "yaw", obs_dim,
-                                          bool(velocities), history or 1)
+                                          False if velocities is None else velocities, history or 1)
             except ValueError as exc:
                 raise ValueError(f"{path}: {exc}") from None
         if contract["obs_dim"] != obs_dim or contract["act_dim"] != model_act_dim:

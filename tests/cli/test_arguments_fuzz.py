@@ -69,3 +69,55 @@ def test_seeds_and_sizes_beyond_their_bounds_are_refused_before_any_work(tmp_pat
     assert main(argv) == 2
     assert "must be an integer in" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
+
+
+def _ml_agents_named(path, obs_shape):
+    """An ONNX file with the released models' input and output names, obs_0 of ``obs_shape``."""
+    import onnx
+    from onnx import TensorProto, helper
+
+    graph = helper.make_graph([helper.make_node("Identity", ["obs_0"], ["continuous_actions"])], "g",
+                              [helper.make_tensor_value_info("obs_0", TensorProto.FLOAT, obs_shape)],
+                              [helper.make_tensor_value_info("continuous_actions", TensorProto.FLOAT, obs_shape)])
+    onnx.save(helper.make_model(graph), path)
+    return path
+
+
+@pytest.mark.parametrize("make", ["garbage", "rank 1", "no chasers in the report"])
+def test_damaged_policy_files_and_summaries_are_one_line_and_status_2(tmp_path, monkeypatch, capsys, make):
+    monkeypatch.chdir(tmp_path)
+    if make == "garbage":
+        (tmp_path / "bad.onnx").write_bytes(b"\x08\x96\x01 not a model")
+        argv = ["eval", "--runner", "mlagents:bad.onnx", "--chasers", "pid", "--episodes", "1"]
+    elif make == "rank 1":
+        _ml_agents_named(tmp_path / "bad.onnx", [9])
+        argv = ["eval", "--runner", "bad.onnx", "--chasers", "pid", "--episodes", "1"]
+    else:
+        assert main(["eval", "--runner", "straight", "--chasers", "pid", "--n-chasers", "0", "--episodes", "1",
+                     "--json", "solo.json"]) == 0
+        capsys.readouterr()
+        argv = ["report", "solo.json", "--out", "report"]
+    before = sorted(tmp_path.iterdir())
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.strip() and "Traceback" not in err
+    assert sorted(tmp_path.iterdir()) == before  # nothing written
+
+
+def test_a_chaser_spec_is_checked_with_no_chaser_to_fly_it(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["eval", "--runner", "straight", "--chasers", "no-such-policy", "--n-chasers", "0",
+                 "--episodes", "1"]) == 2
+    assert "unknown policy 'no-such-policy'" in capsys.readouterr().err
+
+
+def test_json_never_overwrites_a_policy_given_by_name(tmp_path, monkeypatch, capsys):
+    released = tmp_path / "released"
+    released.mkdir()
+    for role in ("runner", "chaser"):
+        (released / f"{role}.onnx").write_bytes(b"keep me")
+    monkeypatch.setenv("PB_PURSUIT_AMS_DRL_RELEASED", str(released))
+    assert main(["eval", "--runner", "released", "--chasers", "pid", "--episodes", "1", "--json",
+                 str(released / "runner.onnx")]) == 2
+    assert "is the input" in " ".join(capsys.readouterr().err.split())
+    assert (released / "runner.onnx").read_bytes() == b"keep me"

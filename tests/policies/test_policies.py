@@ -195,6 +195,8 @@ def test_zip_space_mismatch_raises(trained):
         policies.load(trained["zip"], role="runner", n_chasers=0, act_dim=3)
     with pytest.raises(ValueError, match="frame"):
         policies.load(trained["zip"], role="runner", n_chasers=0, frame="body")
+    with pytest.raises(ValueError, match="velocities must be True or False, got 'false'"):
+        policies.load(trained["zip"], role="runner", n_chasers=0, velocities="false")
 
 
 def test_bad_specs_raise_clearly(tmp_path, trained):
