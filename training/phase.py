@@ -5,11 +5,16 @@ checkpoints every ``checkpoint_steps`` from which a stopped phase continues.
 episodes, wall time, rate, why it stopped). With ``select_best`` the learner is validated as it goes and the
 phase hands on its best policy (`pb_pursuit.training.validation`). The learner's files land in the phase's directory
 (`pb_pursuit.training.run_dir`): the model, its observation statistics, its ONNX export and its episodes.
+
+Checkpoints (`pb_pursuit.training.checkpoints`) and validations are taken at the start of a rollout, after PPO's
+update on the one before: what they save or score has learnt from every step it counts, so a resumed phase makes
+the updates an uninterrupted one makes. A checkpoint holds the stop rule's decision, and one is saved when the phase
+has learnt (and again after its last validation), so that a phase resumed after that goes straight on to what
+is left: its last validation, its export and, in the schedule, its evaluation.
 """
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import threading
 import time
@@ -18,12 +23,13 @@ from pathlib import Path
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
-from pb_pursuit.common.atomic_write import write_json
 from pb_pursuit.policies.files import save_sb3
-from pb_pursuit.training import ppo, team_envs
+from pb_pursuit.training import checkpoints, ppo, team_envs
 from pb_pursuit.training.imitation import imitate
 from pb_pursuit.training.recipe import Recipe
 from pb_pursuit.training.run_dir import (
+    MODEL,
+    STATISTICS,
     RunDirectory,
     load_statistics,
     save_episodes,
@@ -33,7 +39,7 @@ from pb_pursuit.training.stopping import plateaued
 from pb_pursuit.training.validation import Validator
 
 log = logging.getLogger(__name__)
-MODEL, STATISTICS, PROGRESS, EPISODES = "model.zip", "normalization.npz", "progress.json", "episodes.npz"
+EPISODES = "episodes.npz"
 _learning = threading.Event()  # a phase's learner is collecting and updating
 _stop = threading.Event()  # a stop signal asked that phase to stop
 
@@ -62,17 +68,18 @@ class Phase:
 
 
 class _PhaseCallback(BaseCallback):
-    """Collects the finished episodes, saves a checkpoint every ``every`` steps and stops the phase when
-    its rule says so; ``on_progress(steps)`` is told as steps go by."""
+    """Collects the finished episodes and, at the start of each rollout (after the update on the one before),
+    stops the phase when its rule says so, validates the learner every ``validate_every`` steps and saves a
+    checkpoint every ``every`` steps; ``on_progress(steps)`` is told as steps go by."""
 
     def __init__(self, save, recipe: Recipe, phase: Phase, episodes: dict, every: int, on_progress=None,
-                 validate=None, validations: list | None = None):
+                 validate=None, validations: list | None = None, stopped_by_rule: bool = False):
         super().__init__()
         self.save, self.rule, self.phase = save, recipe.phase_for(phase.team), phase
         self.episodes, self.every, self.on_progress = episodes, every, on_progress
         self.validate, self.validations = validate, validations if validations is not None else []
         self.next_save = self.next_validation = None
-        self.stopped_by_rule = False  # set at a rollout's end: the next rollout's first step stops the phase
+        self.stopped_by_rule = stopped_by_rule  # the rule ended the learning: the next step stops it
 
     def _on_training_start(self):
         self.next_save = self.num_timesteps + self.every
@@ -96,38 +103,41 @@ class _PhaseCallback(BaseCallback):
             self._reported = self.num_timesteps
         return True
 
-    def _on_rollout_end(self) -> None:
-        if self.validate is not None and self.num_timesteps >= self.next_validation:
-            self.validate()
-            self.next_validation = self.num_timesteps + self.rule.validate_every
-        if self.num_timesteps >= self.next_save:
-            self.save()
-            self.next_save = self.num_timesteps + self.every
+    def _on_rollout_start(self) -> None:
         rule = self.rule
         if self.phase.stop_rule and plateaued(self.episodes["returns"], rule.window, rule.min_episodes,
                                               rule.min_delta):
-            self.stopped_by_rule = True
+            self.stopped_by_rule = True  # saved with the checkpoint the phase saves once it has learnt
+            return
+        if self.validate is not None and self.num_timesteps >= self.next_validation:
+            self.validate()
+            self.next_validation = self.num_timesteps + rule.validate_every
+        if self.num_timesteps >= self.next_save:
+            self.save()
+            self.next_save = self.num_timesteps + self.every
 
 
 def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_progress=None) -> dict:
-    """Train ``phase`` (continuing its checkpoint if one exists) and return its manifest record."""
+    """Train ``phase`` (continuing its latest checkpoint if one exists) and return its manifest record."""
     folder, checkpoint = run.phase_dir(phase.name), run.checkpoint_dir(phase.name)
     contract = contract_of(recipe, phase.team, phase.n_chasers)
-    progress = _read_progress(checkpoint)
+    saved, progress = checkpoints.latest(checkpoint) or (None, {})
     venv = _team_venv(recipe, phase, seed + 1000 * int(phase.name[1:]))
     try:
-        model, venv = _learner(run, recipe, phase, venv, checkpoint if progress else None, seed)
-        episodes = progress["episodes"] if progress else {"returns": [], "lengths": [], "outcomes": []}
-        validations = progress.get("validations", []) if progress else []
-        wall_before = progress["wall_s"] if progress else 0.0
+        model, venv = _learner(run, recipe, phase, venv, saved, seed)
+        episodes = progress.get("episodes") or {"returns": [], "lengths": [], "outcomes": []}
+        validations = progress.get("validations", [])
+        wall_before = progress.get("wall_s", 0.0)
         started = time.monotonic()
-        validator = Validator(recipe, phase, checkpoint, contract) if phase.select_best else None
+        validator = Validator(recipe, phase, checkpoint, contract, progress.get("best")) if phase.select_best \
+            else None
 
         def save():
-            _save_learner(checkpoint, model, venv, contract)
-            write_json(checkpoint / PROGRESS, {"steps": int(model.num_timesteps), "episodes": episodes,
-                                               "validations": validations,
-                                               "wall_s": wall_before + time.monotonic() - started})
+            checkpoints.save(checkpoint, lambda target: _save_learner(target, model, venv, contract),
+                             {"steps": int(model.num_timesteps), "episodes": episodes, "validations": validations,
+                              "wall_s": wall_before + time.monotonic() - started,
+                              "stopped_by_rule": callback.stopped_by_rule,
+                              "best": None if validator is None else validator.kept})
 
         def validate():
             steps = int(model.num_timesteps)
@@ -137,27 +147,28 @@ def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_p
             log.info("phase %s: validation at %d steps: %.3f%s", phase.name, steps, score, " (best)" if kept else "")
 
         callback = _PhaseCallback(save, recipe, phase, episodes, recipe.schedule.checkpoint_steps, on_progress,
-                                  validate if validator else None, validations)
+                                  validate if validator else None, validations, progress.get("stopped_by_rule", False))
         remaining = phase.budget - int(model.num_timesteps)
-        if remaining > 0:
+        if remaining > 0 and not callback.stopped_by_rule:
             _learning.set()
             try:
                 model.learn(remaining, callback=[callback, ppo.StageThreads(recipe.ppo_for(phase.team))],
                             reset_num_timesteps=False, tb_log_name=phase.name, progress_bar=False)
             finally:
                 _learning.clear()
+            save()  # stopped or learnt: a resume goes on from here
             if _stop.is_set():
-                _stop.clear()
-                save()
                 raise KeyboardInterrupt(f"{phase.name} stopped at step {model.num_timesteps}, checkpoint saved")
-        if validator is not None and (not validations or validations[-1][0] != int(model.num_timesteps)):
+        if validator is not None and (validator.kept is None or validations[-1][0] != int(model.num_timesteps)):
             validate()  # the last policy, scored like the others
+            save()
         wall = wall_before + time.monotonic() - started
-        _save_learner(folder, model, venv, contract)
-        ppo.export_policy(model, folder / f"{phase.team}.onnx", team_envs.statistics_of(venv), **contract)
+        if validator is None:
+            _save_learner(folder, model, venv, contract)
+            ppo.export_policy(model, folder / f"{phase.team}.onnx", team_envs.statistics_of(venv), **contract)
+        else:
+            validator.hand_on(folder, (MODEL, STATISTICS))  # the very policy `selected` names, last or not
         selected = None if validator is None else validator.best()
-        if selected is not None and selected["steps"] != int(model.num_timesteps):
-            validator.hand_on(folder, (MODEL, STATISTICS))
         save_episodes(folder / EPISODES, **episodes)
     finally:
         venv.close()
@@ -179,7 +190,7 @@ def _team_venv(recipe, phase: Phase, seed: int):
 
 
 def _learner(run, recipe, phase: Phase, venv, checkpoint: Path | None, seed: int):
-    """The phase's learner and its (normalised) env: from the checkpoint, warm-started from the team's last
+    """The phase's learner and its (normalised) env: from the checkpoint folder, warm-started from the team's last
     phase (widened when the observation grew), or fresh (cloned from a scripted policy first when the recipe's
     ``schedule.imitate`` names one for the team). With ``update_normalization: false`` the observation and
     return statistics then stay as they are for the whole phase."""
@@ -249,13 +260,6 @@ def _save_learner(folder: Path, model, venv, contract: dict) -> None:
     statistics = team_envs.statistics_of(venv)
     save_sb3(model, folder / MODEL, normalization=statistics, **contract)
     save_statistics(folder / STATISTICS, statistics)
-
-
-def _read_progress(checkpoint: Path) -> dict | None:
-    path = checkpoint / PROGRESS
-    if not (path.is_file() and (checkpoint / MODEL).is_file()):
-        return None
-    return json.loads(path.read_text(encoding="utf-8"))
 
 
 def contract_of(recipe: Recipe, team: str, n_chasers: int) -> dict:

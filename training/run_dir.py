@@ -3,8 +3,9 @@
     RUN/manifest.json         the recipe, the commit, the env settings, the finished phases in order
     RUN/runner.onnx, chaser.onnx   each team's latest policy (raw observations in, normalised actions out)
     RUN/phases/S<k>/          a finished phase: model.zip (SB3), normalization.npz, <team>.onnx, episodes.npz
-    RUN/phases/S<k>/checkpoint/   the phase in progress: model.zip, normalization.npz, progress.json, and
-                              best/, its best validated policy (`pb_pursuit.training.validation`)
+    RUN/phases/S<k>/checkpoint/   the phase in progress: its latest checkpoint, <n>/ (model.zip,
+                              normalization.npz, progress.json: `pb_pursuit.training.checkpoints`), and
+                              best-<steps>/, its best validated policy (`pb_pursuit.training.validation`)
     RUN/tensorboard/          SB3's TensorBoard logs
     RUN/report.md, *.png      the run's report (`pb_pursuit.training.report`)
 
@@ -14,10 +15,11 @@ keys of `AMENDABLE_KEYS` for the phases not yet finished (the manifest's ``amend
 which phase, and what it replaced), so that a long run whose stop rule proves too eager or too patient, or
 which moves to another machine, goes on without training its finished phases again.
 
-Every file is written under a temporary name and renamed, and a phase counts as finished only once the
-manifest lists it, which is written last: a kill between any two writes leaves either the old state or the
-new one. Statistics are .npz read with ``allow_pickle=False``; models are SB3 zips, whose weights torch reads
-with ``weights_only``; SB3 unpickles the rest of a zip, so a run only ever loads zips from its own directory.
+Every file is written under a temporary name and renamed (a checkpoint's files together, as one folder), and a
+phase counts as finished only once the manifest lists it, which is written last: a kill between any two writes
+leaves either the old state or the new one. Statistics are .npz read with ``allow_pickle=False``; models are SB3
+zips, whose weights torch reads with ``weights_only``; SB3 unpickles the rest of a zip, so a run only ever loads zips
+from its own directory.
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ from pb_pursuit.common.atomic_write import atomic_path, write_json
 from pb_pursuit.training.recipe import TEAM_PHASES, Recipe, from_dict
 
 MANIFEST = "manifest.json"
+MODEL, STATISTICS = "model.zip", "normalization.npz"  # a policy's files in a phase folder or a checkpoint
 FORMAT = 1
 AMENDABLE = ("phase",) + TEAM_PHASES  # when phases end and what they hand on; not what they learn
 # where phases are scored (what they hand on, when the run stops), and the update's arithmetic, which a run moved

@@ -7,7 +7,11 @@ rollouts will pay. The paper run's first chaser phase, cloned from the pursuit c
 had started (docs/training.md, "What the chaser phases take"). The validation episodes have seeds of their own,
 apart from the schedule's test episodes, so that choosing on them leaves the test unbiased.
 
-    RUN/phases/S<k>/checkpoint/best/   model.zip, normalization.npz, <team>.onnx, then score.json (written last)
+    RUN/phases/S<k>/checkpoint/best-<steps>/   model.zip, normalization.npz, <team>.onnx, score.json
+
+A policy that beats the kept one is written whole into a folder of its own (`Validator.offer`); the one kept before
+stays until no checkpoint names it, since the phase's checkpoints say which kept policy is theirs
+(`pb_pursuit.training.checkpoints`): a kill at any moment leaves the checkpoint a resume reads with its own best.
 
 Scores on different episodes do not compare: score.json names the scenario its score was measured on, and a
 phase resumed after ``schedule.eval_scenario`` was amended scores the kept policy again on the new one
@@ -19,7 +23,7 @@ import json
 import shutil
 from pathlib import Path
 
-from pb_pursuit.common.atomic_write import write_json
+from pb_pursuit.common.atomic_write import atomic_folder, atomic_path, write_json
 from pb_pursuit.eval.evaluate import evaluate
 from pb_pursuit.training import ppo, team_envs
 from pb_pursuit.training.recipe import Recipe
@@ -36,23 +40,25 @@ def evaluation_game(recipe: Recipe) -> tuple[str, dict]:
 
 class Validator:
     """Scores a phase's learner (its success rate against the phase's opponent over the validation episodes)
-    and keeps the best-scoring one in ``checkpoint/best``."""
+    and keeps the best-scoring one in a folder of ``checkpoint``; ``kept`` names the one kept so far (the phase's
+    checkpoint says which), None when there is none."""
 
-    def __init__(self, recipe: Recipe, phase, checkpoint: Path, contract: dict):
+    def __init__(self, recipe: Recipe, phase, checkpoint: Path, contract: dict, kept: str | None = None):
         self.recipe, self.phase, self.contract = recipe, phase, contract
-        self.folder = Path(checkpoint) / BEST
+        self.checkpoint, self.kept = Path(checkpoint), kept
         self.episodes = recipe.phase_for(phase.team).validate_episodes
         self.scenario = recipe.schedule.eval_scenario
 
     def best(self) -> dict | None:
         """{"steps", "score", "scenario"} of the best policy kept so far, or None."""
-        path = self.folder / SCORE
-        return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
+        if self.kept is None:
+            return None
+        return json.loads((self.checkpoint / self.kept / SCORE).read_text(encoding="utf-8"))
 
     def score(self, model, venv) -> float:
         """The team's success rate with the learner as it is now (deterministic actions)."""
-        self.folder.mkdir(parents=True, exist_ok=True)
-        policy = self.folder.parent / f"validating-{self.phase.team}.onnx"
+        self.checkpoint.mkdir(parents=True, exist_ok=True)
+        policy = self.checkpoint / f"validating-{self.phase.team}.onnx"
         ppo.export_policy(model, policy, team_envs.statistics_of(venv), **self.contract)
         return self._success(policy)
 
@@ -62,8 +68,9 @@ class Validator:
         best = self.best()
         if best is None or best.get("scenario") == self.scenario:
             return best
-        best = {**best, "score": self._success(self.folder / f"{self.phase.team}.onnx"), "scenario": self.scenario}
-        write_json(self.folder / SCORE, best)
+        kept = self.checkpoint / self.kept
+        best = {**best, "score": self._success(kept / f"{self.phase.team}.onnx"), "scenario": self.scenario}
+        write_json(kept / SCORE, best)
         return best
 
     def _success(self, policy: Path) -> float:
@@ -78,19 +85,27 @@ class Validator:
 
     def offer(self, model, venv, steps: int, score: float, save_learner) -> bool:
         """Keep the learner (the policy `score` has just exported and scored ``score``) as the best if it beats the
-        best so far; whether it did."""
+        best so far; whether it did. It is written whole into ``best-<steps>`` beside the policy kept before, which
+        is left for the phase's checkpoints to remove once none names it."""
         best = self.rescore_kept()
         if best is not None and score <= best["score"]:
             return False
-        (self.folder / SCORE).unlink(missing_ok=True)  # a kill from here on leaves no best, never a wrong one
-        save_learner(self.folder, model, venv, self.contract)
-        shutil.copyfile(self.folder.parent / f"validating-{self.phase.team}.onnx",
-                        self.folder / f"{self.phase.team}.onnx")
-        write_json(self.folder / SCORE, {"steps": int(steps), "score": float(score), "scenario": self.scenario})
+        onnx = f"{self.phase.team}.onnx"
+        with atomic_folder(self.checkpoint / f"{BEST}-{steps}") as folder:
+            save_learner(folder, model, venv, self.contract)
+            _copy(self.checkpoint / f"validating-{onnx}", folder / onnx)
+            write_json(folder / SCORE, {"steps": int(steps), "score": float(score), "scenario": self.scenario})
+        self.kept = f"{BEST}-{steps}"
         return True
 
     def hand_on(self, folder: Path, files: tuple[str, ...]) -> None:
-        """Put the best policy's ``files`` (its model and statistics) and its ONNX into the phase folder."""
+        """Put the kept policy's ``files`` (its model and statistics) and its ONNX into the phase folder."""
+        kept = self.checkpoint / self.kept
         for name in (*files, f"{self.phase.team}.onnx"):
-            if (self.folder / name).is_file():
-                shutil.copyfile(self.folder / name, folder / name)
+            if (kept / name).is_file():
+                _copy(kept / name, folder / name)
+
+
+def _copy(source: Path, target: Path) -> None:
+    with atomic_path(target) as temporary:
+        shutil.copyfile(source, temporary)

@@ -25,6 +25,17 @@ from pb_pursuit.training.ship import ship
 PHASES = ["S0", "S0+", "S1"]
 
 
+def saved_steps(checkpoint):
+    """The steps of the newest checkpoint in ``checkpoint`` (a folder a running phase writes), or None."""
+    while True:
+        numbered = sorted((p for p in checkpoint.glob("*/progress.json") if p.parent.name.isdigit()),
+                          key=lambda p: int(p.parent.name))
+        try:
+            return json.loads(numbered[-1].read_text())["steps"] if numbered else None
+        except FileNotFoundError:  # replaced by a newer one as it was read
+            continue
+
+
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
     return train("smoke", out=tmp_path_factory.mktemp("runs") / "smoke")
@@ -75,7 +86,7 @@ def test_a_run_killed_mid_phase_resumes_to_the_same_phases(tmp_path):
     try:
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline:  # kill once S1 has a checkpoint (mid-phase)
-            if (root / "phases" / "S1" / "checkpoint" / "progress.json").is_file() or process.poll() is not None:
+            if saved_steps(root / "phases" / "S1" / "checkpoint") or process.poll() is not None:
                 break
             time.sleep(0.05)
         os.killpg(process.pid, signal.SIGKILL)
@@ -107,13 +118,13 @@ def test_a_stop_signal_mid_phase_saves_a_checkpoint_and_ends_every_process(tmp_p
     # SIGINT handled as under a terminal: a test run started in the background (&) hands it down ignored
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                start_new_session=True, preexec_fn=_as_from_a_terminal)
-    progress = root / "phases" / "S0" / "checkpoint" / "progress.json"
+    checkpoint = root / "phases" / "S0" / "checkpoint"
     try:
         deadline = time.monotonic() + 240
-        while not progress.is_file() and process.poll() is None and time.monotonic() < deadline:
+        while saved_steps(checkpoint) is None and process.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
         time.sleep(0.5)  # mid-rollout, past the first checkpoint
-        before = json.loads(progress.read_text())["steps"]
+        before = saved_steps(checkpoint)
         # SIGTERM as `kill` sends it, to the trainer alone; Ctrl-C as a terminal sends it, to the whole group
         os.kill(process.pid, signum) if signum == signal.SIGTERM else os.killpg(process.pid, signum)
         output, _ = process.communicate(timeout=60)
@@ -121,7 +132,7 @@ def test_a_stop_signal_mid_phase_saves_a_checkpoint_and_ends_every_process(tmp_p
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
     assert process.returncode == 130 and "continue with" in output
-    assert json.loads(progress.read_text())["steps"] > before  # saved where it stopped
+    assert saved_steps(checkpoint) > before  # saved where it stopped
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline:  # no worker outlives it
         try:
@@ -244,7 +255,7 @@ def test_a_phase_hands_on_its_best_validated_policy_not_its_last(tmp_path, monke
     def score(self, model, venv):  # the real export and evaluation, then a score that falls as the phase learns
         original(self, model, venv)
         steps = int(model.num_timesteps)
-        exported[steps] = (self.folder.parent / f"validating-{self.phase.team}.onnx").read_bytes()
+        exported[steps] = (self.checkpoint / f"validating-{self.phase.team}.onnx").read_bytes()
         return 1.0 - steps / 10_000
 
     monkeypatch.setattr(Validator, "score", score)
@@ -325,7 +336,7 @@ def test_a_kept_policy_is_scored_again_when_the_validation_scenario_was_amended(
     for scenario in ("random", "paper-test"):
         recipe = smoke_run.recipe
         recipe = dataclasses.replace(recipe, schedule=dataclasses.replace(recipe.schedule, eval_scenario=scenario))
-        validator = Validator(recipe, phase, tmp_path / "checkpoint", contract={})
+        validator = Validator(recipe, phase, tmp_path / "checkpoint", contract={}, kept="best")
         dynamics, game = evaluation_game(recipe)
         measured = evaluate(runner, str(kept / "chaser.onnx"), validator.episodes, scenario=scenario, n_chasers=2,
                             dynamics=dynamics, seed=VALIDATION_SEED, **game)
