@@ -150,6 +150,7 @@ def train_phase(run: RunDirectory, recipe: Recipe, phase: Phase, seed: int, on_p
                                   validate if validator else None, validations, progress.get("stopped_by_rule", False))
         remaining = phase.budget - int(model.num_timesteps)
         if remaining > 0 and not callback.stopped_by_rule:
+            _stop.clear()  # a stop asked of an earlier phase of this process, which a second signal cut short
             _learning.set()
             try:
                 model.learn(remaining, callback=[callback, ppo.StageThreads(recipe.ppo_for(phase.team))],

@@ -9,8 +9,8 @@ import zipfile
 
 import pytest
 
-from pb_pursuit.training import checkpoints, ppo
-from pb_pursuit.training.phase import Phase, train_phase
+from pb_pursuit.training import checkpoints, phase, ppo
+from pb_pursuit.training.phase import Phase, request_stop, train_phase
 from pb_pursuit.training.recipe import from_dict
 from pb_pursuit.training.run_dir import RunDirectory
 from pb_pursuit.training.validation import Validator
@@ -224,3 +224,22 @@ def test_a_phase_resumed_after_a_kill_hands_on_a_best_of_its_own_path(tmp_path, 
     assert record["validations"] == [[0, 0.5], [2 * ROLLOUT, 0.2], [4 * ROLLOUT, 0.2]]
     assert record["selected"] == {"steps": 0, "score": 0.5, "scenario": "random"}
     assert (run.phase_dir("S1") / "chaser.onnx").read_bytes() == first[0]
+
+
+def test_a_stop_left_by_a_phase_a_second_signal_interrupted_does_not_stop_the_next(tmp_path):
+    run, recipe, spec = tiny_phase(tmp_path, budget=5 * ROLLOUT)
+
+    def two_signals(steps):  # what schedule._interrupt does at a first and a second Ctrl-C
+        assert request_stop()
+        assert not request_stop()
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_phase(run, recipe, spec, seed=0, on_progress=two_signals)
+    assert not phase._learning.is_set()
+    run, recipe, spec = tiny_phase(tmp_path, budget=ROLLOUT, name="S2")
+    try:
+        record = train_phase(run, recipe, spec, seed=0)
+    except KeyboardInterrupt as stopped:  # not an interrupt of the test session
+        pytest.fail(f"the next phase was stopped by the earlier one's request: {stopped}")
+    assert record["steps"] == ROLLOUT
