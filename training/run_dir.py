@@ -96,11 +96,12 @@ class RunDirectory:
     def recipe(self) -> Recipe:
         return from_dict(self.manifest["recipe"], source=self.manifest.get("recipe_source", ""))
 
-    def amend(self, settings: dict) -> None:
+    def amend(self, settings: dict, check=None) -> None:
         """Change ``settings`` ({"phase_runner.window": 3000, ...}, keys of the `AMENDABLE` sections or in
         `AMENDABLE_KEYS`) for the phases not yet finished, the one in progress included; recorded in the manifest's
-        ``amendments``. ValueError naming the key, and nothing changed, for another key, a bad value or a finished
-        run."""
+        ``amendments``. ValueError naming the key, and nothing changed, for another key, a bad value, an amended
+        recipe ``check(recipe)`` refuses (this machine's own limits: `pb_pursuit.training.schedule.check_machine`)
+        or a finished run."""
         if self.manifest["finished"]:
             raise ValueError(f"the run in {self.root} has finished ({self.manifest['stop']}): nothing left to amend")
         data = json.loads(json.dumps(self.manifest["recipe"]))
@@ -116,7 +117,9 @@ class RunDirectory:
             was[key] = values.get(field)
             values[field] = value
         try:
-            from_dict(data, source=self.manifest.get("recipe_source", ""))
+            recipe = from_dict(data, source=self.manifest.get("recipe_source", ""))
+            if check is not None:
+                check(recipe)
         except ValueError as exc:
             raise ValueError(f"cannot amend the run in {self.root}: {exc}") from None
         finished = [p["phase"] for p in self.manifest["phases"]]

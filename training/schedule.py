@@ -71,7 +71,7 @@ def train(config=None, out=None, resume=None, progress=None, workers: int | None
             raise ValueError("cold_start_from goes with a new run; a resumed run keeps the cold start it had")
         run = RunDirectory.open(resume)
         if amend:
-            run.amend(amend)
+            run.amend(amend, check=check_machine)
         return train_recipe(run.recipe, resume, True, progress, workers)
     if out is None:
         raise ValueError("out (the new run directory) is needed with a recipe")
@@ -85,9 +85,7 @@ def train(config=None, out=None, resume=None, progress=None, workers: int | None
 def train_recipe(recipe: Recipe, out, resume: bool = False, progress=None, workers: int | None = None,
                  cold_start_from=None):
     """`train` for a checked `Recipe`: a new run in ``out``, or (``resume``) the continuation of the run there."""
-    for team in ROLES:  # before anything is written: a bfloat16 update this machine would emulate is refused
-        overridden = team == "chaser" and "update_precision" in dict(recipe.ppo_chaser)
-        ppo.check_update_precision(recipe.ppo_for(team), "ppo_chaser" if overridden else "ppo")
+    check_machine(recipe)
     if resume:
         run = RunDirectory.open(out)
     else:
@@ -107,6 +105,15 @@ def train_recipe(recipe: Recipe, out, resume: bool = False, progress=None, worke
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     return run
+
+
+def check_machine(recipe: Recipe) -> None:
+    """ValueError naming the key when ``recipe`` asks for a bfloat16 update this machine would emulate
+    (`pb_pursuit.training.ppo.check_update_precision`); checked before anything is written, a run's or an
+    amendment's."""
+    for team in ROLES:
+        overridden = team == "chaser" and "update_precision" in dict(recipe.ppo_chaser)
+        ppo.check_update_precision(recipe.ppo_for(team), "ppo_chaser" if overridden else "ppo")
 
 
 def _schedule(run: RunDirectory, recipe: Recipe, progress, workers) -> None:

@@ -323,6 +323,17 @@ def test_a_bfloat16_update_this_cpu_would_emulate_is_refused_before_anything_is_
     ppo.check_update_precision(load_recipe(tmp_path / "ppo.yaml").ppo)
 
 
+def test_an_amendment_this_cpu_would_emulate_is_refused_before_the_manifest_changes(tmp_path, monkeypatch):
+    monkeypatch.setattr(ppo, "bfloat16_speedup", lambda: 1 / 30)  # a CPU without bfloat16 instructions
+    root = tmp_path / "run"
+    RunDirectory.create(root, load_recipe("smoke"), environment={})
+    before = (root / "manifest.json").read_bytes()
+    for key in ("ppo.update_precision", "ppo_chaser.update_precision"):
+        with pytest.raises(ValueError, match=rf"^cannot amend the run in .*: {key}: bfloat16 needs a CPU"):
+            train(resume=root, amend={key: "bfloat16"})
+        assert (root / "manifest.json").read_bytes() == before  # the refused amendment is not recorded
+
+
 def test_a_kept_policy_is_scored_again_when_the_validation_scenario_was_amended(smoke_run, tmp_path):
     from pb_pursuit.training.phase import Phase
     from pb_pursuit.training.validation import VALIDATION_SEED, Validator, evaluation_game
