@@ -238,6 +238,8 @@ class ScheduleSettings:
         if set(opponents) != set(ROLES) or not all(isinstance(v, str) for v in opponents.values()):
             raise ValueError(f"{at}.opponents must give a policy spec for both 'runner' and 'chaser', got "
                              f"{excerpt(opponents)}")
+        for team, spec in opponents.items():
+            _check_policy(f"{at}.opponents.{team}", spec, team)
         if self.kind == "fixed":
             if not self.phases:
                 raise ValueError(f"{at}.phases must list the phases of a kind 'fixed' schedule, e.g. "
@@ -249,6 +251,9 @@ class ScheduleSettings:
                 check_choice(f"{where}.team", phase["team"], ROLES)
                 if not isinstance(phase.get("opponent", ""), str):
                     raise ValueError(f"{where}.opponent must be a policy spec, got {excerpt(phase['opponent'])}")
+                if phase.get("opponent"):
+                    _check_policy(f"{where}.opponent", phase["opponent"], "chaser" if phase["team"] == "runner"
+                                 else "runner")
         elif self.phases:
             raise ValueError(f"{at}.phases applies to kind 'fixed' only (kind is {self.kind!r})")
 
@@ -383,15 +388,10 @@ def from_dict(data: dict, source: str = "") -> Recipe:
                 else values["net_arch"]
         if key == "schedule":
             if "opponents" in values:
-                if not isinstance(values["opponents"], dict):
-                    raise ValueError(f"schedule.opponents must be a mapping, got {excerpt(values['opponents'])}")
-                values["opponents"] = tuple(sorted({**dict(ScheduleSettings.opponents),
-                                                    **values["opponents"]}.items()))
+                given = _by_team("schedule.opponents", values["opponents"])
+                values["opponents"] = tuple(sorted({**dict(ScheduleSettings.opponents), **dict(given)}.items()))
             if "imitate" in values:
-                if not isinstance(values["imitate"], dict):
-                    raise ValueError(f"schedule.imitate must map a team to a scripted policy, e.g. {{chaser: pid}}, "
-                                     f"got {excerpt(values['imitate'])}")
-                values["imitate"] = tuple(sorted(values["imitate"].items()))
+                values["imitate"] = _by_team("schedule.imitate", values["imitate"])
             if "phases" in values:
                 if not isinstance(values["phases"], list):
                     raise ValueError(f"schedule.phases must be a list, got {excerpt(values['phases'])}")
@@ -438,6 +438,38 @@ def from_dict(data: dict, source: str = "") -> Recipe:
                          f"empty ones. Set update_normalization: true, or clone the {held[0]}")
     recipe.variants()  # every run of a sweep is checked now, not when its turn comes
     return recipe
+
+
+def _by_team(at: str, mapping) -> tuple:
+    """``mapping`` (team -> policy) as sorted pairs; ValueError naming ``at`` for anything but a mapping, and for a
+    key that is not a team (sorting would raise TypeError at one that is not a string)."""
+    if not isinstance(mapping, dict):
+        raise ValueError(f"{at} must map a team to a policy, e.g. {{chaser: pid}}, got {excerpt(mapping)}")
+    for team in mapping:
+        check_choice(f"{at} key", team, ROLES)
+    return tuple(sorted(mapping.items()))
+
+
+def _check_policy(at: str, spec, role: str) -> None:
+    """ValueError naming ``at`` unless ``spec`` names a policy that can fly as ``role``: a built-in one of that role,
+    a shipped one that has a policy of it, or an ONNX or SB3 file (`pb_pursuit.policies.load`, which reads the file
+    when the phase that flies it starts), so that a misspelt opponent fails when the recipe is read, not hours in."""
+    from pb_pursuit.common.assets import SHIPPED_POLICIES, shipped_policy_path
+    from pb_pursuit.policies import BUILT_IN_ROLES, FILE_SUFFIXES
+
+    built_in = sorted(name for name, roles in BUILT_IN_ROLES.items() if role in roles)
+    if spec in built_in:
+        return
+    if spec in SHIPPED_POLICIES:
+        try:
+            shipped_policy_path(spec, role)
+        except FileNotFoundError as exc:
+            raise ValueError(f"{at}: {exc}") from None
+        return
+    if not (isinstance(spec, str) and Path(spec).suffix.lower() in FILE_SUFFIXES):
+        raise ValueError(f"{at} must be a {role} policy: one of {built_in}, a shipped one "
+                         f"({', '.join(SHIPPED_POLICIES)}) or the path of a {' or '.join(FILE_SUFFIXES)} file, got "
+                         f"{excerpt(spec)}")
 
 
 def _check_teachers(recipe: Recipe) -> None:

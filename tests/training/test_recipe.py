@@ -53,6 +53,14 @@ def write(tmp_path, text, name="r.yaml"):
     ("name: x\nphase: {validate_episodes: 0}\n", "phase.validate_episodes"),
     ("name: x\nschedule: {imitate: {chaser: released}}\n", "schedule.imitate.chaser"),
     ("name: x\nschedule: {imitate: {chasers: pid}}\n", "schedule.imitate key"),
+    ("name: x\nschedule: {imitate: {chaser: pid, 1: pid}}\n", "schedule.imitate key"),
+    ("name: x\nschedule: {opponents: {1: pid}}\n", "schedule.opponents key"),
+    ("name: x\nschedule: {opponents: pid}\n", "schedule.opponents"),
+    ("name: x\nschedule: {opponents: {chaser: pdi}}\n", "schedule.opponents.chaser"),
+    ("name: x\nschedule: {opponents: {runner: pid}}\n", "schedule.opponents.runner"),
+    ("name: x\nschedule: {opponents: {chaser: ppo}}\n", "schedule.opponents.chaser"),
+    ("name: x\nschedule: {kind: fixed, phases: [{team: runner, opponent: pdi}]}\n", "schedule.phases[0].opponent"),
+    ("name: x\nschedule: {kind: fixed, phases: [{team: chaser, opponent: pid}]}\n", "schedule.phases[0].opponent"),
     ("name: x\ngame: {velocities: true}\nschedule: {imitate: {chaser: lead}}\n", "schedule.imitate.chaser"),
     ("name: x\nschedule: {imitation_gradient_steps: 0}\n", "schedule.imitation_gradient_steps"),
     ("name: x\nschedule: {imitation_steps: 0}\n", "schedule.imitation_steps"),
@@ -123,3 +131,15 @@ def test_each_team_s_phases_may_end_by_a_rule_of_their_own(tmp_path):
                         ("phase_runner: {select: first}\n", "phase_runner.select")):
         with pytest.raises(ValueError, match=named.replace(".", r"\.")):
             load_recipe(write(tmp_path, "extends: smoke\nname: x\n" + text))
+
+
+def test_an_opponent_is_checked_against_the_policies_its_role_can_fly(tmp_path):
+    with pytest.raises(ValueError, match=r"schedule.opponents.chaser must be a chaser policy: one of \['lead', 'pid', "
+                                         r"'pursuit', 'random'\], a shipped one \(ams, ppo, direct, cpc-tp\) or the "
+                                         r"path of a .onnx or .zip file, got 'pdi'"):
+        load_recipe(write(tmp_path, "name: x\nschedule: {opponents: {chaser: pdi}}\n"))
+    with pytest.raises(ValueError, match=r"schedule.opponents key must be one of \['runner', 'chaser'\], got 1"):
+        load_recipe(write(tmp_path, "name: x\nschedule: {opponents: {1: pid}}\n"))
+    recipe = load_recipe(write(tmp_path, "name: x\nschedule: {opponents: {chaser: ams, runner: runs/x/runner.onnx},"
+                                         " kind: fixed, phases: [{team: chaser, opponent: apf}]}\n"))
+    assert recipe.schedule.opponent("runner") == "ams" and recipe.schedule.opponent("chaser") == "runs/x/runner.onnx"
