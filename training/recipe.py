@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import re
 from importlib import resources
 from pathlib import Path
 
@@ -310,7 +311,9 @@ class Recipe:
         return data
 
     def variants(self) -> list[tuple[str, Recipe]]:
-        """(label, recipe) of each run of a sweep, e.g. ("n_chasers=3", ...); the recipe itself when it is none."""
+        """(label, recipe) of each run of a sweep, e.g. ("n_chasers=3", ...); the recipe itself when it is none.
+        A label names the run's folder: characters a folder name should not hold become "_" (a YAML path's
+        "/"), and two labels one folder would hold on a case-insensitive file system are refused."""
         if not self.sweep:
             return [(self.name, self)]
         key, values = self.sweep
@@ -321,12 +324,16 @@ class Recipe:
         for value in values:
             variant = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
             variant[section] = {**variant.get(section, {}), field: value}
-            label = f"{field}={value}"
+            label = f"{field}={re.sub(r'[^A-Za-z0-9._+-]', '_', str(value))}"
             variant["name"] = f"{self.name}-{label}"
             try:
                 out.append((label, from_dict(variant, source=self.source)))
             except ValueError as exc:
                 raise ValueError(f"sweep {key}={value!r}: {exc}") from None
+        folders = [label.lower() for label, _ in out]
+        shared = sorted({label for label, _ in out if folders.count(label.lower()) > 1})
+        if shared:
+            raise ValueError(f"sweep {key}: the values of {shared} would share one run folder; give each its own")
         return out
 
 

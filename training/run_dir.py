@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pb_pursuit.common.atomic_write import atomic_path, write_json
+from pb_pursuit.common.atomic_write import atomic_path, remove_orphans, write_json
 from pb_pursuit.training.recipe import TEAM_PHASES, Recipe, from_dict
 
 MANIFEST = "manifest.json"
@@ -68,6 +68,8 @@ class RunDirectory:
         root = Path(root)
         if (root / MANIFEST).exists():
             raise ValueError(f"{root} already holds a run; continue it with --resume {root}, or pick another --out")
+        if root.exists():
+            remove_orphans(root / MANIFEST)  # a start killed while it wrote its manifest left only that behind
         if root.exists() and any(root.iterdir()):
             raise ValueError(f"{root} exists and is not empty; pick a new --out directory")
         root.mkdir(parents=True, exist_ok=True)

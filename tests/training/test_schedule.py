@@ -357,3 +357,15 @@ def test_a_kept_policy_is_scored_again_when_the_validation_scenario_was_amended(
         marked = {**best, "score": -1.0}  # a score that no evaluation gives: it survives only if nothing re-scores
         (kept / "score.json").write_text(json.dumps(marked))
         assert validator.rescore_kept() == marked  # already scored on this scenario: kept as it is
+
+
+def test_a_start_killed_while_writing_its_manifest_does_not_block_the_folder(tmp_path):
+    root = tmp_path / "run"
+    root.mkdir()
+    (root / "manifest.999999999-abcd.tmp.json").write_text("{")  # a writer that no longer runs left it
+    RunDirectory.create(root, load_recipe("smoke"), environment={})
+    assert sorted(p.name for p in root.iterdir()) == ["manifest.json"]
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="exists and is not empty"):  # what is not an orphan stays refused
+        RunDirectory.create(tmp_path / "other", load_recipe("smoke"), environment={})

@@ -19,6 +19,14 @@ def test_a_sweep_recipe_is_one_checked_recipe_per_value(tmp_path):
     bad.write_text("extends: smoke\nname: bad\nsweep:\n  gam.vmax: [1.0]\n")
     with pytest.raises(ValueError, match="section.key"):
         load_recipe(bad)
+    bad.write_text("extends: smoke\nname: bad\nsweep:\n  game.randomization: [none, null]\n")
+    with pytest.raises(ValueError, match=r"randomization=None', 'randomization=none'\] would share one run folder"):
+        load_recipe(bad)
+    (tmp_path / "laws.yaml").write_text("mass: {rel: 0.1}\n")
+    paths = tmp_path / "paths.yaml"
+    paths.write_text(f"extends: smoke\nname: paths\nsweep:\n  game.randomization: [none, {tmp_path / 'laws.yaml'}]\n")
+    labels = [label for label, _ in load_recipe(paths).variants()]
+    assert labels[0] == "randomization=none" and "/" not in labels[1] and labels[1].endswith("_laws.yaml")
 
 
 def test_a_sweep_trains_every_variant_on_a_pool_and_resumes(tmp_path):
