@@ -74,12 +74,14 @@ def _policy_class(path, entry):
     module = described.get("__module__")
     names = {match.group(1) for value in described.values() if isinstance(value, str)
              for match in [_METHOD.fullmatch(value)] if match}
-    if (module, next(iter(names), None)) not in POLICY_CLASSES or len(names) != 1:
+    named = (module, next(iter(names), None)) if len(names) == 1 else None
+    if named not in POLICY_CLASSES:
         known = [f"{m}.{c}" for m, c in POLICY_CLASSES]
         raise ValueError(f"{path}: its policy class ({module}.{'/'.join(sorted(names)) or '?'}) is not one this "
                          f"loader rebuilds ({known}); export the model to ONNX "
                          f"(pb_pursuit.policies.files.export_sb3) and load that")
-    return getattr(importlib.import_module(module), names.pop())
+    module_name, class_name = next(known for known in POLICY_CLASSES if known == named)
+    return getattr(importlib.import_module(module_name), class_name)
 
 
 def _box(path, what: str, entry):
