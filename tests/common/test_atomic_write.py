@@ -133,22 +133,12 @@ def test_bad_targets_are_refused_before_any_file_is_made(tmp_path):
 def test_a_killed_writers_temporary_is_removed_by_the_next_write(tmp_path):
     """SIGKILL during a write leaves the temporary beside the target; the next write of it removes it, and never
     one of a writer still running."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    from pathlib import Path
-
     target = tmp_path / "frame.png"
     script = ("import sys, time\nfrom pb_pursuit.common.atomic_write import atomic_path\n"
               "with atomic_path(sys.argv[1]) as t:\n    t.write_bytes(b'half')\n    print(t, flush=True)\n"
               "    time.sleep(60)\n")
-    child = subprocess.Popen([sys.executable, "-c", script, str(target)], stdout=subprocess.PIPE, text=True)
-    orphan = Path(child.stdout.readline().strip())
-    os.kill(child.pid, signal.SIGKILL)
-    child.wait()
-    child.stdout.close()
-    assert orphan.exists() and orphan.name.startswith(f"frame.{child.pid}-") and orphan.name.endswith(".tmp.png")
+    orphan, pid = _killed_while_writing(script, target)
+    assert orphan.exists() and orphan.name.startswith(f"frame.{pid}-") and orphan.name.endswith(".tmp.png")
     with atomic_path(target) as live:  # a writer of this process, still running: its file is left alone
         live.write_bytes(b"x")
         write_text(target, "whole")
@@ -217,21 +207,29 @@ def test_a_folder_is_on_the_disk_before_its_rename_and_the_rename_after_it(tmp_p
 
 
 def test_a_killed_writers_temporary_folder_is_removed_by_the_next_write(tmp_path):
-    import signal
-    import subprocess
-    import sys
-    from pathlib import Path
 
     target = tmp_path / "7"
     script = ("import sys, time\nfrom pb_pursuit.common.atomic_write import atomic_folder\n"
               "with atomic_folder(sys.argv[1]) as t:\n    (t / 'model.zip').write_bytes(b'half')\n"
               "    print(t, flush=True)\n    time.sleep(60)\n")
+    orphan, pid = _killed_while_writing(script, target)
+    assert orphan.is_dir() and orphan.name.startswith(f"7.{pid}-") and not target.exists()
+    with atomic_folder(target) as folder:
+        write_bytes(folder / "model.zip", b"whole")
+    assert names(tmp_path) == ["7"] and (target / "model.zip").read_bytes() == b"whole"
+
+
+def _killed_while_writing(script: str, target) -> tuple:
+    """(the temporary it printed, its pid) of a child running ``script`` on ``target``, killed with SIGKILL once it
+    has printed where it writes."""
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
     child = subprocess.Popen([sys.executable, "-c", script, str(target)], stdout=subprocess.PIPE, text=True)
     orphan = Path(child.stdout.readline().strip())
     os.kill(child.pid, signal.SIGKILL)
     child.wait()
     child.stdout.close()
-    assert orphan.is_dir() and orphan.name.startswith(f"7.{child.pid}-") and not target.exists()
-    with atomic_folder(target) as folder:
-        write_bytes(folder / "model.zip", b"whole")
-    assert names(tmp_path) == ["7"] and (target / "model.zip").read_bytes() == b"whole"
+    return orphan, child.pid
