@@ -207,7 +207,6 @@ def test_a_folder_is_on_the_disk_before_its_rename_and_the_rename_after_it(tmp_p
 
 
 def test_a_killed_writers_temporary_folder_is_removed_by_the_next_write(tmp_path):
-
     target = tmp_path / "7"
     script = ("import sys, time\nfrom pb_pursuit.common.atomic_write import atomic_folder\n"
               "with atomic_folder(sys.argv[1]) as t:\n    (t / 'model.zip').write_bytes(b'half')\n"
