@@ -71,10 +71,13 @@ def policy_files(runner: str, chasers: str) -> tuple:
     """The files the runner's and the chasers' policy specs name (a path, ``mlagents:PATH``, a shipped policy,
     ``released``), which no output may overwrite; a spec that names no file (a built-in, or a bad one, which
     the command refuses later) adds nothing."""
-    from pb_pursuit.eval.specs import policy_spec
+    from pb_pursuit.eval.specs import MLAGENTS_PREFIX, policy_spec
 
     files = []
     for spec, role in ((runner, "runner"), (chasers, "chaser")):
+        if spec.startswith(MLAGENTS_PREFIX):  # a file whatever it holds: not read here
+            files.append(spec[len(MLAGENTS_PREFIX):])
+            continue
         try:
             files.append(policy_spec(spec, role))
         except (ValueError, FileNotFoundError):

@@ -112,8 +112,7 @@ def _load_file(path: Path, role: str, n_chasers: int, act_dim: int, seed, option
     if kind == "zip":
         return policy_files.SB3Policy(path, role, n_chasers, act_dim, **options)
     if kind == "released":
-        return _damaged(path, lambda: ReleasedPolicy(path, role, n_chasers, act_dim, seed=seed, model=model,
-                                                     **options))
+        return ReleasedPolicy(path, role, n_chasers, act_dim, seed=seed, model=model, **options)
     if _damaged(path, recurrent_size, model):
         return RecurrentOnnxPolicy(path, model, role, n_chasers, act_dim, **options)
     return policy_files.OnnxPolicy(path, model, role, n_chasers, act_dim, **options)

@@ -155,7 +155,11 @@ class ReleasedPolicy:
         if not is_ml_agents(model):
             raise ValueError(f"{path} is not an ML-Agents export (input {ML_AGENTS_INPUT}, output {ML_AGENTS_OUTPUT})")
         obs_input = next(i for i in model.graph.input if i.name == ML_AGENTS_INPUT)
-        width = obs_input.type.tensor_type.shape.dim[1].dim_value
+        dims = obs_input.type.tensor_type.shape.dim
+        if len(dims) != 2:
+            raise ValueError(f"{path}: its input {ML_AGENTS_INPUT} has {len(dims)} dimension(s); a released model's "
+                             f"is (batch, observation width)")
+        width = dims[1].dim_value
         if width != OBS_WIDTHS[role]:
             played = {w: r for r, w in OBS_WIDTHS.items()}.get(width, "unknown")
             raise ValueError(f"{path} observes {width} values: a released {played} policy, not a {role} "

@@ -32,7 +32,7 @@ def test_entries_are_the_chasers_of_each_arena(make_venv):
     assert obs.shape == (6, 9)
     # Entry a*N + i is chaser i of arena a: its observation is that chaser's, from the arena's true positions.
     for a in range(2):
-        state, target = venv.get_attr("state", indices=[3 * a])[0], venv.get_attr("target", indices=[3 * a])[0]
+        state, target = venv.get_attr("sim_state", indices=[3 * a])[0], venv.get_attr("target", indices=[3 * a])[0]
         layout = game.ObservationLayout(game.GameConfig(n_chasers=3))
         frames = layout.frames(target, state.pos, np.zeros_like(state.pos), state.rpy[:, 2])
         np.testing.assert_allclose(obs[3 * a:3 * a + 3], frames[1:, :9], atol=1e-5)
@@ -52,7 +52,7 @@ def test_rewards_and_the_runner_match_the_game(make_venv):
         cfg = reference.config.__class__(n_chasers=2, frame="yaw")
         for _ in range(40):
             actions = rng.uniform(-1, 1, size=(2, 4)).astype(np.float32)
-            state = reference.state
+            state = reference.sim_state
             frames = game.ObservationLayout(cfg).frames(reference.target, state.pos, state.vel, state.rpy[:, 2])
             ref_actions = {"runner": runner.act(frames[:1, :9])[0], "chaser_0": actions[0], "chaser_1": actions[1]}
             obs, rewards, dones, infos = venv.step(actions)

@@ -33,7 +33,7 @@ def test_every_built_in_flies_in_every_env_it_fits_with_the_defaults(name, role)
                 env.close()
         venv = ChaserVecEnv(n_arenas=1, runner_policy=name, seed=0, max_steps=40)
         try:
-            start = venv.get_attr("state", indices=[0])[0].pos[0]
+            start = venv.get_attr("sim_state", indices=[0])[0].pos[0]
             venv.reset()
             done = False
             for _ in range(40):
@@ -41,7 +41,7 @@ def test_every_built_in_flies_in_every_env_it_fits_with_the_defaults(name, role)
                 assert obs.shape == (2, 6) and np.isfinite(rewards).all()
                 done = done or dones.all()
             assert done and infos[0]["outcome"] in OUTCOMES  # the arena ended and started again
-            assert not np.allclose(venv.get_attr("state", indices=[0])[0].pos[0], start)
+            assert not np.allclose(venv.get_attr("sim_state", indices=[0])[0].pos[0], start)
         finally:
             venv.close()
     else:

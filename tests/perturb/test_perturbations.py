@@ -151,7 +151,7 @@ def test_the_wrappers_work_on_all_three_kinds_of_env():
         assert infos["chaser_1"]["params"]["kf"] != NOMINAL.kf
         venv.reset()
         venv.step(np.zeros((2, 4), dtype=np.float32))
-        assert [s.t for s in venv.get_attr("state")] == [pytest.approx(2 / 48)] * 2
+        assert [s.t for s in venv.get_attr("sim_state")] == [pytest.approx(2 / 48)] * 2
     finally:
         for env in (gym_env, game, venv):
             env.close()
