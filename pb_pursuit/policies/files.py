@@ -176,18 +176,12 @@ def save_sb3(model, path, role: str, n_chasers: int, frame: str, velocities: boo
 
 def read_sb3_contract(path) -> dict | None:
     """The contract `save_sb3` stored in the zip at ``path``, or None for a plain SB3 zip."""
-    import json
-    import zipfile
+    from pb_pursuit.policies.sb3_zip import parse_json, read_entries
 
-    try:
-        with zipfile.ZipFile(path) as archive:
-            if CONTRACT_ENTRY not in archive.namelist():
-                return None
-            data = json.loads(archive.read(CONTRACT_ENTRY).decode("utf-8"))
-    except zipfile.BadZipFile:
-        raise ValueError(f"{path} is not a zip file (a stable-baselines3 model is a .zip archive)") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: unreadable {CONTRACT_ENTRY} ({exc})") from None
+    raw = read_entries(path, (CONTRACT_ENTRY,))[CONTRACT_ENTRY]
+    if raw is None:
+        return None
+    data = parse_json(path, CONTRACT_ENTRY, raw)
     if not isinstance(data, dict):
         raise ValueError(f"{path}: {CONTRACT_ENTRY} is not a mapping")
     normalization = data.pop("normalization", None)
@@ -365,9 +359,15 @@ class SB3Policy(FilePolicy):
         _check_request(str(path), contract, role, n_chasers, act_dim)
         super().__init__(Path(path), contract)
         policy_class, kwargs = data["policy_class"], dict(data.get("policy_kwargs", {}))
-        if "use_sde" in inspect.signature(policy_class).parameters:  # on-policy algorithms pass it apart
+        parameters = inspect.signature(policy_class).parameters
+        if "use_sde" in parameters:  # on-policy algorithms pass it apart
             kwargs.setdefault("use_sde", data.get("use_sde", False))
-        self.policy = policy_class(data["observation_space"], data["action_space"], lambda _: 0.0, **kwargs)
+        if "ortho_init" in parameters:  # the weights below replace any initial ones, and orthogonal ones cost
+            kwargs["ortho_init"] = False  # a QR decomposition of every layer
+        try:
+            self.policy = policy_class(data["observation_space"], data["action_space"], lambda _: 0.0, **kwargs)
+        except (TypeError, ValueError, RuntimeError) as exc:
+            raise ValueError(f"{path}: its policy_kwargs do not build its policy ({str(exc)[:200]})") from None
         try:
             self.policy.load_state_dict(weights)
         except RuntimeError as exc:

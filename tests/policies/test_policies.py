@@ -1,10 +1,13 @@
 """File-backed policies: our ONNX exports and their metadata, SB3 .zip models, and the authors' released
 ML-Agents policies behind the adapter (layouts, action mapping, noise, axis convention in the simulator)."""
+import io
+
 import gymnasium as gym
 import numpy as np
 import onnx
 import onnxruntime as ort
 import pytest
+import torch
 from onnx import numpy_helper
 
 import pb_pursuit  # noqa: F401  (registers the envs)
@@ -128,20 +131,104 @@ class _Planted:
         return (open, (self.marker, "w"))
 
 
-def _rewritten_zip(source, target, edit):
-    """A copy of the SB3 zip ``source`` whose data entry ``edit(data)`` has changed."""
+def _rewritten_zip(source, target, edit=None, **entries):
+    """A copy of the SB3 zip ``source`` whose data entry ``edit(data)`` has changed and whose entries named in
+    ``entries`` (``policy_pth`` for policy.pth) hold the bytes given instead."""
     import json
     import zipfile
 
-    with zipfile.ZipFile(source) as original, zipfile.ZipFile(target, "w") as copy:
+    replaced = {name.replace("_pth", ".pth"): content for name, content in entries.items()}
+    with zipfile.ZipFile(source) as original, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as copy:
         for name in original.namelist():
-            content = original.read(name)
-            if name == "data":
+            content = replaced.get(name, original.read(name))
+            if name == "data" and edit is not None:
                 data = json.loads(content)
                 edit(data)
                 content = json.dumps(data).encode()
             copy.writestr(name, content)
     return target
+
+
+def _saved_weights(trained, change):
+    """policy.pth's bytes with the trained model's weights as ``change(state_dict)`` returns them."""
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save(change(dict(trained["model"].policy.state_dict())), buffer)
+    return buffer.getvalue()
+
+
+def _kwargs(change):
+    """_rewritten_zip's arguments for a zip whose policy_kwargs ``change(kwargs)`` has changed."""
+    def edit(data):
+        change(data["policy_kwargs"])
+    return {"edit": edit}
+
+
+def _nested(depth: int) -> bytes:
+    return b'{"policy_class": ' + b"[" * depth + b"]" * depth + b"}"
+
+
+def _unsupported_compression(path):
+    """The zip at ``path`` with its data entry marked compressed by method 99 (AES), in both of its headers."""
+    import struct
+    import zipfile
+
+    with zipfile.ZipFile(path) as archive:
+        info = archive.getinfo("data")
+        local, central = info.header_offset + 8, archive.start_dir
+    raw = bytearray(path.read_bytes())
+    raw[local:local + 2] = struct.pack("<H", 99)
+    at = raw.index(b"PK\x01\x02", central)
+    while raw[at + 46:at + 50] != b"data":
+        at = raw.index(b"PK\x01\x02", at + 4)
+    raw[at + 10:at + 12] = struct.pack("<H", 99)
+    path.write_bytes(bytes(raw))
+    return path
+
+
+HOSTILE_ZIPS = {  # _rewritten_zip's arguments for the trained zip, and what the refusal says
+    "a zip bomb in its data": (lambda t: {"data": b" " * (17 * 2**20)},
+                               "data entry unpacks to 17825792 bytes, more than"),
+    "data nested too deep": (lambda t: {"data": _nested(200_000)},
+                             r"unreadable stable-baselines3 data \(RecursionError"),
+    "a number too long": (lambda t: {"data": b'{"seed": ' + b"9" * 5000 + b"}"}, "unreadable stable-baselines3 data"),
+    "weights of garbage": (lambda t: {"policy_pth": b"hello world"}, "unreadable policy weights"),
+    "weights that are a list": (lambda t: {"policy_pth": _saved_weights(t, lambda w: list(w.values()))},
+                                "its policy weights are list, not a state dict"),
+    "a NaN weight": (lambda t: {"policy_pth": _saved_weights(
+        t, lambda w: {**w, "action_net.bias": w["action_net.bias"] * float("nan")})},
+        "policy weight action_net.bias holds NaN or infinity"),
+    "a complex weight": (lambda t: {"policy_pth": _saved_weights(
+        t, lambda w: {**w, "log_std": w["log_std"].to(torch.complex64)})},
+        "policy weight log_std is a torch.complex64 tensor"),
+    "a keyword the policy does not take": (lambda t: _kwargs(lambda kw: kw.update(bogus=1)),
+                                           r"'bogus', which ActorCriticPolicy does not take \(it takes \["),
+    "an activation that is a string": (lambda t: _kwargs(lambda kw: kw.update(activation_fn="relu")),
+                                       "activation_fn='relu', not a class this loader rebuilds"),
+    "a negative width": (lambda t: _kwargs(lambda kw: kw.update(net_arch=[-5])), "net_arch=.-5.; SB3 takes a list"),
+    "widths its weights cannot fill": (lambda t: _kwargs(lambda kw: kw.update(net_arch=[20000, 20000])),
+                                       r"net_arch=\[20000, 20000\] needs at least 400\d+ parameters, and its "
+                                       r"weights hold \d+"),
+    "a shape of floats": (lambda t: {"edit": lambda data: data["observation_space"].update(_shape=[3.9])},
+                          r"observation space cannot be read \(its shape \[3.9\] is not a list of sizes"),
+}
+
+
+@pytest.mark.parametrize("case", HOSTILE_ZIPS)
+def test_a_hostile_or_damaged_zip_is_refused_naming_the_file_before_it_costs_much(bounded_memory, trained,
+                                                                                   tmp_path, case):
+    build, message = HOSTILE_ZIPS[case]
+    path = _rewritten_zip(trained["zip"], tmp_path / "hostile.zip", **build(trained))
+    with pytest.raises(ValueError, match=message) as refused:
+        policies.load(path, role="runner", n_chasers=0)
+    assert str(refused.value).startswith(str(path))
+
+
+def test_a_zip_compressed_by_a_method_zipfile_lacks_is_refused_naming_the_file(trained, tmp_path):
+    path = _unsupported_compression(_rewritten_zip(trained["zip"], tmp_path / "aes.zip"))
+    with pytest.raises(ValueError, match=r"aes.zip: a damaged or unsupported zip archive \(NotImplementedError"):
+        policies.load(path, role="runner", n_chasers=0)
 
 
 def test_a_zip_is_loaded_without_unpickling_anything_in_it(trained, tmp_path):
