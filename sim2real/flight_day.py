@@ -52,7 +52,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from pb_pursuit.common.checks import check_choice, check_count, check_keys, check_positive
+from pb_pursuit.common.checks import check_choice, check_count, check_keys, check_positive, is_number
 from pb_pursuit.common.yaml_files import read_yaml
 from pb_pursuit.envs.pilots import Pilot, resolve_policy
 from pb_pursuit.eval.results import start_positions, summarise
@@ -105,7 +105,13 @@ class FlightDayConfig:
         if [role for role, _ in self.drones] != list(ROLES_IN_ORDER):
             raise ValueError(f"drones must name {list(ROLES_IN_ORDER)} in that order (the flights' runner and two "
                              f"chasers), got {[r for r, _ in self.drones]}")
+        ips = [ip for _, ip in self.drones]
+        if len(set(ips)) != len(ips):
+            raise ValueError(f"every drone needs an address of its own, got {dict(self.drones)}")
         self._check_homes()
+        for role, name in self.bodies:
+            if not isinstance(name, str) or not name:
+                raise ValueError(f"{role}'s body must be the name of its mocap rigid body, got {name!r}")
         names = [self.body(role) for role in self.roles] + ([self.target_body] if self.target_body else [])
         if len(set(names)) != len(names):
             raise ValueError(f"every drone and the target need a mocap body of their own, got {names}")
@@ -113,12 +119,23 @@ class FlightDayConfig:
         mocap = dict(self.mocap)
         check_choice("mocap.system", mocap.get("system", "vrpn"), SYSTEMS)
         check_choice("mocap.up_axis", mocap.get("up_axis", "y"), UP_AXES)
+        check_positive("mocap.stale_s", mocap.get("stale_s", 0.1))
         check_keys("link", dict(self.link), LINK_KEYS)
+        for role, ip in self.drones:  # a link checks its address and settings when made (it opens nothing then)
+            try:
+                TelloLink(ip, **dict(self.link))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{role}: {exc}" if str(exc).startswith("ip") else f"link: {exc}") from None
         check_positive("rate_hz", self.rate_hz)
         check_count("min_battery [%]", self.min_battery, maximum=100)
         for name in ("max_episode_s", "start_tolerance", "start_timeout_s", "approach_speed",
                      "lost_abort_s", "silent_s", "geofence_margin"):
             check_positive(name, getattr(self, name))
+        if self.geofence_margin >= HOME_HEIGHT:
+            raise ValueError(f"geofence_margin must be below {HOME_HEIGHT} m, the height of the lowest layer the "
+                             f"drones fly in (it must lie inside the geofence), got {self.geofence_margin}")
+        if not isinstance(self.log_dir, str) or not self.log_dir:
+            raise ValueError(f"log_dir must be the path of a folder, got {self.log_dir!r}")
         FlightGeometry(angle=self.angle, point=self.point)  # checks both
 
     def _check_homes(self) -> None:
@@ -151,12 +168,11 @@ def load_flight_day(path) -> FlightDayConfig:
             raise ValueError("drones must map each role to {ip: ADDRESS, body: NAME, home: [x, y]}")
         values = dict(data)
         values["drones"] = tuple((role, str(d["ip"])) for role, d in drones.items())
-        values["bodies"] = tuple((role, str(d.get("body", role))) for role, d in drones.items())
+        values["bodies"] = tuple((role, d.get("body", role)) for role, d in drones.items())
         homeless = [role for role, d in drones.items() if "home" not in d]
         if homeless and len(homeless) < len(drones):
             raise ValueError(f"home must be given for every drone or for none; {homeless} have none")
-        values["homes"] = tuple(tuple(float(c) for c in _sequence(f"{role}'s home", d["home"]))
-                                for role, d in drones.items() if "home" in d)
+        values["homes"] = tuple(_home(role, d["home"]) for role, d in drones.items() if "home" in d)
         mocap = dict(_mapping("mocap", data.get("mocap")))
         mocap["params"] = tuple(sorted(_mapping("mocap.params", mocap.get("params")).items()))
         values["mocap"] = tuple(sorted(mocap.items()))
@@ -166,10 +182,11 @@ def load_flight_day(path) -> FlightDayConfig:
         raise ValueError(f"flight-day file {path}: {exc}") from None
 
 
-def _sequence(name: str, value) -> list:
-    if not isinstance(value, list):
-        raise ValueError(f"{name} must be a list [x, y] [m], got {value!r}")
-    return value
+def _home(role: str, value) -> tuple:
+    """A drone's home [x, y] [m] as floats; ValueError naming the drone unless it is a list of numbers."""
+    if not isinstance(value, list) or not all(is_number(c) for c in value):
+        raise ValueError(f"{role}'s home must be a list of numbers [x, y] [m], got {value!r}")
+    return tuple(float(c) for c in value)
 
 
 def _mapping(name: str, value) -> dict:
@@ -301,16 +318,16 @@ class FlightDay:
             except (FlightAbort, TelloError) as exc:
                 row["reason"] = str(exc)
                 log.error("episode %d aborted: %s", seed, exc)
-            except KeyboardInterrupt:
-                row["reason"] = "interrupted (Ctrl-C or SIGTERM)"
-                log.error("episode %d interrupted: hovering and landing every drone", seed)
+            except KeyboardInterrupt:  # the landing first: until it holds the signals, another one could stop it
                 row["landed"] = self._land_all()
+                row["reason"] = "interrupted (Ctrl-C or SIGTERM)"
+                log.error("episode %d interrupted: every drone hovered and landed", seed)
                 writer.close()
                 raise
             except Exception as exc:  # a fault of the code or the machine: land, then let it go on up
-                row["reason"] = f"error: {type(exc).__name__}: {exc}"
-                log.exception("episode %d failed: hovering and landing every drone", seed)
                 row["landed"] = self._land_all()
+                row["reason"] = f"error: {type(exc).__name__}: {exc}"
+                log.exception("episode %d failed: every drone hovered and landed", seed)
                 writer.close()
                 raise
             row["landed"] = self._land_all()
@@ -574,9 +591,14 @@ class FlightDay:
         for role, link in self.links.items():
             received = link.state.get("received")
             if link.flying and received is not None and now - received > self.config.silent_s:
-                link.land(wait=False)  # it cannot confirm: do not hold the others up waiting for it
                 failures[role] = f"silent for {now - received:.1f} s, land sent unconfirmed"
+                try:
+                    link.land(wait=False)  # it cannot confirm: do not hold the others up waiting for it
+                except (OSError, RuntimeError) as exc:
+                    failures[role] = f"silent for {now - received:.1f} s, and its land could not be sent: {exc}"
         failures.update(self._together("land", only_flying=True))
+        failures.update({role: "its landing was not confirmed" for role, link in self.links.items()
+                         if link.flying and role not in failures})
         for role, exc in failures.items():
             log.error("%s did not confirm its landing (%s): land it by hand", role, exc)
         return not failures
@@ -605,25 +627,30 @@ class FlightDay:
             raise FlightAbort(f"{role} did not take off ({exc})")
         return failures
 
-    @contextlib.contextmanager
     def _signals_held(self):
         """SIGINT and SIGTERM noted (``interrupted``) instead of raised while every drone is sent a command it must
-        finish (in the main thread; elsewhere no signal arrives): a KeyboardInterrupt in the middle would leave
-        a landing cut short, or a drone whose takeoff was under way unlanded. The caller acts on it after."""
-        if not _main_thread():
-            yield
-            return
-
-        def note(signum, frame):
+        finish: a KeyboardInterrupt in the middle would leave a landing cut short, or a drone whose takeoff was
+        under way unlanded. The caller acts on it after."""
+        def note(signum):
             self.interrupted = True
             log.warning("signal %d: held until every drone has answered its takeoff or landing", signum)
 
-        previous = {sig: signal.signal(sig, note) for sig in (signal.SIGINT, signal.SIGTERM)}
-        try:
-            yield
-        finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
+        return _signals_noted(note)
+
+
+@contextlib.contextmanager
+def _signals_noted(note):
+    """SIGINT and SIGTERM passed to ``note(signum)`` instead of raised, in the main thread (elsewhere no signal
+    arrives); the handlers before it are back after."""
+    if not _main_thread():
+        yield
+        return
+    previous = {sig: signal.signal(sig, lambda signum, frame: note(signum)) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 @contextlib.contextmanager
@@ -665,16 +692,21 @@ def open_flight_day(config: FlightDayConfig, runner: str, chasers: str, twin: bo
             day.homes = homes
         yield day
     finally:
-        for role, link in links.items():
-            if link.flying:  # the episodes land every drone; this is for an error outside them
-                log.critical("%s is still flying as the flight day closes: land sent, unconfirmed", role)
-                with contextlib.suppress(OSError):
-                    link.land(wait=False)
-            link.close()
-        if mocap is not None:
-            mocap.close()
-        if server is not None:
-            server.close()
+        signals = []  # held while the drones are landed and everything closed: all of it must happen
+        with _signals_noted(signals.append):
+            for role, link in links.items():
+                if link.flying:  # the episodes land every drone; this is for an error outside them
+                    log.critical("%s is still flying as the flight day closes: land sent, unconfirmed", role)
+                    with contextlib.suppress(OSError, RuntimeError):
+                        link.land(wait=False)
+            for link in links.values():  # closed only once every land has gone
+                link.close()
+            if mocap is not None:
+                mocap.close()
+            if server is not None:
+                server.close()
+        if signals:
+            raise KeyboardInterrupt(f"signal {signals[0]} while the flight day closed")
 
 
 class _TickLog:

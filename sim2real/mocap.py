@@ -201,6 +201,9 @@ class _StreamSource:
         self._reader.join(timeout=1.0)
 
 
+REPLAY_COLUMNS = ("t", "name", "x", "y", "z", "qx", "qy", "qz", "qw")
+
+
 class _ReplaySource:
     """Frames of a recorded log: rows of (t, name, x, y, z, qx, qy, qz, qw), one time stamp per frame."""
 
@@ -212,15 +215,23 @@ class _ReplaySource:
         self.frames = []
         with open(params["log"], newline="", encoding="utf-8") as handle:
             rows = list(csv.DictReader(handle))
+        missing = [k for k in REPLAY_COLUMNS if rows and k not in rows[0]]
+        if missing:
+            raise ValueError(f"pose log {params['log']} lacks the column(s) {missing}; it needs {list(REPLAY_COLUMNS)}")
         current, stamp = {}, None
-        for row in rows:
-            t = float(row["t"])
+        for line, row in enumerate(rows, start=2):
+            try:
+                t = float(row["t"])
+                pose = (np.array([float(row[k]) for k in ("x", "y", "z")]),
+                        np.array([float(row[k]) for k in ("qx", "qy", "qz", "qw")]), t)
+            except (TypeError, ValueError):
+                raise ValueError(f"pose log {params['log']}, line {line}: t, x, y, z, qx, qy, qz and qw must be "
+                                 f"numbers (nan for a lost body), got {dict(row)}") from None
             if stamp is not None and t != stamp:
                 self.frames.append(current)
                 current = {}
             stamp = t
-            current[row["name"]] = (np.array([float(row[k]) for k in ("x", "y", "z")]),
-                                    np.array([float(row[k]) for k in ("qx", "qy", "qz", "qw")]), t)
+            current[row["name"]] = pose
         if current:
             self.frames.append(current)
         self.index = 0
@@ -270,12 +281,14 @@ class MocapAdapter:
         """The next frame's poses of every body asked for (or every body seen, when none was named)."""
         frame = self.source.frame()
         now = time.monotonic()
+        seen = set()  # the bodies this frame gives a pose of
         for name, (position, quaternion, t) in frame.items():
             if self.bodies and name not in self.bodies:
                 continue
             position, quaternion = to_z_up(position, quaternion, self.up_axis)
             if not (np.isfinite(position).all() and np.isfinite(quaternion).all()):
                 continue  # a lost marker set comes back as NaN from some systems: not a pose
+            seen.add(name)
             previous = self._last.get(name)
             if previous is not None and previous.valid and t > previous.t:
                 sample = (position - previous.position) / (t - previous.t)
@@ -288,7 +301,7 @@ class MocapAdapter:
             if pose is None:
                 out[name] = Pose(np.full(3, np.nan), np.array([0.0, 0.0, 0.0, 1.0]), float("nan"), False)
             else:
-                fresh = name in frame and (not self.source.live or now - pose.t <= self.stale_s)
+                fresh = name in seen and (not self.source.live or now - pose.t <= self.stale_s)
                 out[name] = pose if fresh else dataclasses.replace(pose, valid=False)
                 if not fresh:
                     self._velocity.pop(name, None)

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import math
 import socket
 import threading
 import time
@@ -65,8 +66,12 @@ class StateReceiver:
     def __init__(self, host: str, port: int):
         self.address = (host, port)
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.socket.bind(self.address)
+        try:  # no SO_REUSEADDR: a second program bound to the port would silently take every state datagram
+            self.socket.bind(self.address)
+        except OSError as exc:
+            self.socket.close()
+            raise OSError(exc.errno, f"cannot listen for Tello states on {host or '*'}:{port} (the link's "
+                                     f"state_port): {exc.strerror}") from None
         self.socket.settimeout(0.2)
         self.states: dict[str, dict] = {}
         self.parse_errors: dict[str, int] = {}
@@ -225,7 +230,10 @@ class TelloLink:
                 self._control("land", settled=self._down_since, started=lambda sent: (
                     self.state.get("received", -1.0) > sent and self.state.get("h", height) <= height - SINKING_CM))
             except TelloError:
-                if not self._becomes(lambda: self._down_since(asked), REFUSED_LAND_S):
+                # after an emergency the motors may have stopped only just: the state shows it once they have
+                # been still for MOTORS_STILL_S
+                wait = REFUSED_LAND_S + (MOTORS_STILL_S if self.emergency_stopped else 0.0)
+                if not self._becomes(lambda: self._down_since(asked), wait):
                     raise
                 log.info("Tello %s refused to land, and its state says it is down: it was on the floor", self.ip)
         else:
@@ -235,12 +243,13 @@ class TelloLink:
 
     def emergency(self) -> None:
         """Stop the motors at once (the drone falls): sent without waiting, twice, for a lossy link. From then on
-        the link refuses to take off (a takeoff under way sends no more tries); closing it clears that."""
+        the link refuses to take off (a takeoff under way sends no more tries); closing it clears that. A link
+        that was flying still counts as flying: both datagrams may have been lost, so the landing that follows
+        an emergency must still go, and it is confirmed by the state of a drone that is down (`land`)."""
         with self._takeoff_lock:
             self.emergency_stopped = True
             for _ in range(2):
                 self._send(b"emergency")
-        self.flying = False
 
     def stop(self) -> None:
         """Hover where it is."""
@@ -400,7 +409,10 @@ class TelloLink:
             sock.setblocking(True)
 
     def _watch(self) -> None:
-        """The watchdog (hover when velocities stop) and the keepalive (a command when the link is quiet)."""
+        """The watchdog (hover when velocities stop) and the keepalive (a command when the link is quiet). A send
+        that fails (the radio dropped for a moment) is logged, at most once a second, and the watch goes on: it is
+        what hovers a drone whose program has stalled."""
+        warned = -math.inf
         while self._running:
             time.sleep(min(0.05, self.watchdog_s / 3))
             now = time.monotonic()
@@ -413,8 +425,12 @@ class TelloLink:
                     self._send_rc((0, 0, 0, 0))
                 if now - self._last_command > self.keepalive_s:
                     self._keepalive()
-            except OSError:
-                return
+            except (OSError, RuntimeError) as exc:  # RuntimeError: the link was closed meanwhile
+                if not self._running:
+                    return
+                if now - warned >= 1.0:
+                    log.warning("Tello %s: the watchdog could not send (%s); it keeps watching", self.ip, exc)
+                    warned = now
 
 
 def _is_control_answer(text: str) -> bool:

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from pb_pursuit.cli import main
-from pb_pursuit.sim2real.flight_day import load_flight_day, open_flight_day
+from pb_pursuit.sim2real.flight_day import FlightDay, load_flight_day, open_flight_day
 
 CONFIG = Path(__file__).resolve().parents[2] / "sim2real" / "configs" / "flightday.yaml"
 
@@ -265,11 +265,20 @@ def test_sigint_in_the_middle_of_an_episode(config_file):
     (", home: [0.0, 2.5]", "", "home must be given for every drone or for none; ['chaser_0'] have none"),
     ("home: [0.0, 2.5]", "home: [0.0, 9.5]", "chaser_0's home [0.0, 9.5] must lie inside the flight room"),
     ("home: [0.0, 2.5]", "home: [0.0, 2.5, 1.0]", "home must be given as [x, y] for every drone"),
-    ("home: [0.0, 2.5]", "home: 2.5", "chaser_0's home must be a list [x, y]"),
+    ("home: [0.0, 2.5]", "home: 2.5", "chaser_0's home must be a list of numbers [x, y]"),
     ("body: chaser_1", "body: chaser_0", "need a mocap body of their own"),
     ("up_axis: y", "up_axis: Z", "mocap.up_axis must be one of ['y', 'z'], got 'Z'"),
     ("stale_s: 0.1", "stale_s: 0.1\n  rate: 100", "mocap: unknown key(s) ['rate']"),
     ("watchdog_s: 0.3", "watchdog: 0.3", "link: unknown key(s) ['watchdog']"),
+    ("watchdog_s: 0.3", "watchdog_s: fast", "link: watchdog_s must be a finite number > 0, got 'fast'"),
+    ("ip: 192.168.10.13", "ip: 192.168.10.12", "every drone needs an address of its own"),
+    ("ip: 192.168.10.13", "ip: 192.168.10", "chaser_1: ip must be a dotted IPv4 address"),
+    ("stale_s: 0.1", "stale_s: true", "mocap.stale_s must be a finite number > 0, got True"),
+    ("stale_s: 0.1", "stale_s: fast", "mocap.stale_s must be a finite number > 0, got 'fast'"),
+    ("log_dir: runs/flightday", "log_dir: null", "log_dir must be the path of a folder, got None"),
+    ("body: chaser_1", "body: null", "chaser_1's body must be the name of its mocap rigid body, got None"),
+    ("home: [0.0, 2.5]", "home: [0.0, a]", "chaser_0's home must be a list of numbers [x, y] [m], got [0.0, 'a']"),
+    ("geofence_margin: 0.3", "geofence_margin: 5", "geofence_margin must be below 1.0 m"),
 ])
 def test_a_bad_flight_day_file_is_refused(tmp_path, capsys, old, new, message):
     bad = tmp_path / "bad.yaml"
@@ -354,3 +363,55 @@ print([bool(k.signatures) for k in kernels])
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.split("\n")[:2] == ["[False, False]", "[True, True]"]
+
+
+class _LandingLink:
+    """A link as the landing sees it: ``silent`` (no state for 10 s), a land that fails to go (``land_fails``)
+    or goes and is never confirmed (``never_down``)."""
+
+    def __init__(self, silent=False, land_fails=False, never_down=False):
+        self.flying, self.ip, self.lands = True, "192.168.10.99", 0
+        self.silent, self.land_fails, self.never_down = silent, land_fails, never_down
+
+    @property
+    def state(self):
+        return {"received": time.monotonic() - (10.0 if self.silent else 0.0)}
+
+    def send_velocity(self, *sticks):
+        return (0, 0, 0, 0)
+
+    def land(self, wait=True):
+        if self.land_fails:
+            raise OSError(101, "Network is unreachable")
+        self.lands += 1
+        self.flying = self.never_down
+
+
+@pytest.mark.parametrize("runner", [
+    dict(silent=True, land_fails=True),  # the runner's land cannot go: the chasers still land
+    dict(never_down=True),  # a land that returns and leaves the drone flying is no confirmed landing
+])
+def test_a_landing_is_confirmed_only_when_no_drone_still_flies(config_file, caplog, runner):
+    config = load_flight_day(config_file)
+    day = FlightDay(config, "apf", "pid", links={}, mocap=None)
+    day.links = {"runner": _LandingLink(**runner), "chaser_0": _LandingLink(), "chaser_1": _LandingLink()}
+    assert day._land_all() is False
+    assert all(day.links[role].lands == 1 and not day.links[role].flying for role in ("chaser_0", "chaser_1"))
+    assert "runner did not confirm its landing" in caplog.text
+
+
+def test_a_signal_while_the_flight_day_closes_is_held_until_everything_is_closed(config_file, monkeypatch):
+    config = load_flight_day(config_file)
+    closed = []
+    with pytest.raises(KeyboardInterrupt, match="signal 2 while the flight day closed"):
+        with open_flight_day(config, "straight", "random", twin=True) as day:
+            links, twin = dict(day.links), day.twin
+            for role, link in links.items():
+                def close(link=link, role=role):
+                    if not closed:
+                        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C as the first link closes
+                    type(link).close(link)
+                    closed.append(role)
+                monkeypatch.setattr(link, "close", close)
+    assert closed == list(config.roles) and all(link._socket is None for link in links.values())
+    assert twin.sim is None  # the twin closed after the links

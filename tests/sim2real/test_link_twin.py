@@ -338,6 +338,63 @@ def test_after_an_emergency_the_link_refuses_to_take_off(state_port):
             link.close()
 
 
+def test_the_watchdog_survives_a_send_that_fails(state_port, monkeypatch):
+    """The radio dropping for a moment must not end the watchdog: it is what hovers a drone whose program
+    stalled."""
+    fake = FakeTello()
+    try:
+        link = TelloLink(fake.address[0], cmd_port=fake.address[1], state_port=state_port, local_ip="127.0.0.1",
+                         watchdog_s=0.1)
+        link.connect()
+        link.takeoff()
+        send, failed = link._send, []
+
+        def fails_once(data):
+            if not failed:
+                failed.append(data)
+                raise OSError(101, "Network is unreachable")
+            send(data)
+
+        link.send_velocity(0.5, 0.0, 0.0, 0.0)  # then nothing more: the program has stalled
+        monkeypatch.setattr(link, "_send", fails_once)  # the watchdog's next send fails
+        assert wait_for(lambda: failed) and failed[0].startswith(b"rc 0 0 0 0")
+        time.sleep(0.2)
+        assert link._guard.is_alive()
+        hovers = fake.received.count("rc 0 0 0 0")
+        assert wait_for(lambda: fake.received.count("rc 0 0 0 0") > hovers + 2)  # it goes on hovering the drone
+        link.land()
+        link.close()
+    finally:
+        fake.close()
+
+
+def test_after_an_emergency_the_drone_still_counts_as_flying_until_its_landing_is_confirmed(state_port):
+    """Both emergency datagrams may be lost: the drone may still be up, and the landing must still go."""
+    fake = FakeTello()
+    try:
+        link = TelloLink(fake.address[0], cmd_port=fake.address[1], state_port=state_port, local_ip="127.0.0.1")
+        link.connect()
+        link.takeoff()
+        link.emergency()
+        assert wait_for(lambda: fake.received.count("emergency") == 2) and link.flying
+        link.land()
+        assert not link.flying and fake.received.count("land") == 1
+        link.close()
+    finally:
+        fake.close()
+
+
+def test_a_state_port_taken_is_refused_naming_it():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:  # bound without SO_REUSEADDR: exclusive
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        link = TelloLink("127.0.0.1", state_port=port, local_ip="127.0.0.1")
+        with pytest.raises(OSError, match=f"cannot listen for Tello states on 127.0.0.1:{port} .the link's "
+                                          f"state_port.: Address already in use"):
+            link.connect()
+        assert (("127.0.0.1", port)) not in StateReceiver._shared
+
+
 def test_a_link_that_cannot_bind_is_not_left_half_connected():
     link = TelloLink("127.0.0.1", local_ip="192.0.2.1")  # an address of no interface here (TEST-NET-1)
     for _ in range(2):  # the second try fails the same way instead of passing for connected

@@ -146,13 +146,28 @@ def test_a_replayed_log_and_a_lost_body(tmp_path):
         rows.append(f"{0.01 * k},runner,{0.02 * k},1.0,0.0,0,0,0,1")
         if k < 2:
             rows.append(f"{0.01 * k},chaser_0,0,1.0,1.0,0,0,0,1")
+        if k != 2:  # chaser_1 lost in frame 2 the way some systems report it: a row of NaN
+            rows.append(f"{0.01 * k},chaser_1,1.0,1.0,1.0,0,0,0,1")
+        else:
+            rows.append(f"{0.01 * k},chaser_1,nan,nan,nan,nan,nan,nan,nan")
     log.write_text("\n".join(rows) + "\n")
-    mocap = MocapAdapter("replay", {"log": log}, bodies=["runner", "chaser_0"])
+    mocap = MocapAdapter("replay", {"log": log}, bodies=["runner", "chaser_0", "chaser_1"])
     seen = [mocap.poses() for _ in range(5)]
     assert all(frame["runner"].valid for frame in seen)
     assert seen[1]["chaser_0"].valid and not seen[2]["chaser_0"].valid  # lost after two frames
+    assert [frame["chaser_1"].valid for frame in seen] == [True, True, False, True, True]
     np.testing.assert_allclose(mocap.velocity("runner"), [2.0, 0.0, 0.0], atol=1e-9)  # x of Y-up is x of Z-up
     assert seen[4]["runner"].position[2] == pytest.approx(1.0)  # Y-up height 1.0 is world z
+
+
+def test_a_pose_log_that_lacks_a_column_or_a_number_is_refused_naming_it(tmp_path):
+    log = tmp_path / "poses.csv"
+    log.write_text("t,name,x,y,z,qx,qy,qw\n0.0,runner,0,1,0,0,0,1\n")
+    with pytest.raises(ValueError, match=r"poses.csv lacks the column\(s\) \['qz'\]; it needs \['t', 'name'"):
+        MocapAdapter("replay", {"log": log})
+    log.write_text("t,name,x,y,z,qx,qy,qz,qw\n0.0,runner,0,1,0,0,0,0,1\n0.01,runner,0,one,0,0,0,0,1\n")
+    with pytest.raises(ValueError, match="poses.csv, line 3: t, x, y, z, qx, qy, qz and qw must be numbers"):
+        MocapAdapter("replay", {"log": log})
 
 
 def test_bad_adapter_settings_are_refused():
