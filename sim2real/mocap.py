@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import atexit
 import dataclasses
+import math
 import socket
 import threading
 import time
@@ -35,6 +36,8 @@ from pb_pursuit.sim2real.pose_stream import MAX_FRAME_BYTES, parse_poses
 LIBRARY_SYSTEMS = ("optitrack", "vrpn", "vicon", "qualisys", "mock")
 SYSTEMS = LIBRARY_SYSTEMS + ("twin", "stream", "replay")
 UP_AXES = ("y", "z")
+CLOCK_JUMP_S = 5.0  # s: a streamed frame's clock gap this far off the offset is not the sender's clock
+RESYNC_FRAMES = 20  # such frames in a row: the sender's clock has changed, take the offset anew
 FIRST_FRAME_S = 2.0  # s: how long the first call waits for a source's first frame (later calls: its ``wait_s``)
 _Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 _Y_UP_TO_Z_UP_QUAT = np.array([np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)])  # xyzw: +90 deg about x
@@ -82,6 +85,12 @@ class _NewestFrame:
                 self._newest = (stamp, frame)
                 self._received += 1
                 self._arrived.notify_all()
+
+    def restart(self) -> None:
+        """Forget the newest frame: the next one put is kept whatever its stamp (the sender's clock has
+        changed)."""
+        with self._arrived:
+            self._newest = None
 
     def take(self):
         """(stamp, frame) of the newest frame, waiting up to ``wait_s`` for one newer than the last taken (the
@@ -151,7 +160,10 @@ class _StreamSource:
     unread while the drones land would fill and then drop the newest frames); `frame` returns the newest,
     waiting up to ``wait_s`` for one newer than the last it returned. Datagrams that are not frames are counted
     in ``errors``. A pose's time is the sender's, on this clock: the smallest arrival-minus-sent gap seen is
-    taken as the clocks' offset, so that a frame is as old as it is."""
+    taken as the clocks' offset, so that a frame is as old as it is. A frame whose gap is ``CLOCK_JUMP_S`` off
+    that offset is counted in ``errors`` and dropped (one datagram stamped far in the future would otherwise
+    hold every later frame for older); ``RESYNC_FRAMES`` such frames in a row mean the sender's clock has
+    changed (a twin restarted elsewhere), and the offset is taken anew from them."""
 
     live = True
 
@@ -159,7 +171,7 @@ class _StreamSource:
         self.address = (str(params.get("host", "127.0.0.1")), check_count("port", params.get("port"), minimum=1,
                                                                          maximum=65535))
         self.wait_s = check_positive("wait_s", params.get("wait_s", 0.1))
-        self.errors, self.offset = 0, float("inf")
+        self.errors, self.offset, self._jumps = 0, float("inf"), 0
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.socket.bind(self.address)
@@ -184,7 +196,16 @@ class _StreamSource:
             if frame is None:
                 self.errors += 1
                 continue
-            self.offset = min(self.offset, time.monotonic() - frame[0])
+            gap = time.monotonic() - frame[0]
+            if math.isfinite(self.offset) and abs(gap - self.offset) > CLOCK_JUMP_S:
+                self._jumps += 1
+                if self._jumps < RESYNC_FRAMES:
+                    self.errors += 1
+                    continue
+                self.offset = float("inf")
+                self._frames.restart()
+            self._jumps = 0
+            self.offset = min(self.offset, gap)
             self._frames.put(*frame)
 
     def frame(self) -> dict:

@@ -5,7 +5,8 @@ reads the simulator's poses as it would a motion-capture system's (`pb_pursuit.s
 A frame is UTF-8 JSON, ``{"t": SECONDS, "bodies": {NAME: [x, y, z, qx, qy, qz, qw], ...}}``: positions in
 metres in the gym's world frame (Z up), orientations as unit quaternions (x, y, z, w), ``t`` the sender's
 monotonic clock. `parse_poses` reads what comes off the network without ever raising: a datagram that is not
-such a frame gives None, a body whose seven values are not finite numbers is left out.
+such a frame gives None, a body whose seven values are not finite numbers, or whose quaternion is not of unit
+length, is left out.
 """
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import json
 import math
 
 MAX_FRAME_BYTES = 60_000  # one UDP datagram; 200 drones take about 20 kB
+QUATERNION_TOLERANCE = 1e-3  # the sender rounds each value to 5 decimals
 
 
 def format_poses(t: float, names, positions, quaternions) -> bytes:
@@ -31,11 +33,22 @@ def parse_poses(data: bytes) -> tuple[float, dict] | None:
         return None
     bodies = frame.get("bodies") if isinstance(frame, dict) else None
     t = frame.get("t") if isinstance(frame, dict) else None
-    if not isinstance(bodies, dict) or isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+    if not isinstance(bodies, dict) or not _finite(t):
         return None
     poses = {}
     for name, values in bodies.items():
-        if (isinstance(values, list) and len(values) == 7
-                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values)):
-            poses[name] = (tuple(values[:3]), tuple(values[3:]))
+        if isinstance(values, list) and len(values) == 7 and all(_finite(v) for v in values):
+            quaternion = tuple(float(v) for v in values[3:])
+            if abs(math.hypot(*quaternion) - 1.0) <= QUATERNION_TOLERANCE:
+                poses[name] = (tuple(float(v) for v in values[:3]), quaternion)
     return float(t), poses
+
+
+def _finite(value) -> bool:
+    """A JSON number that is finite as a float (an integer of 400 digits is not: it overflows)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False

@@ -15,9 +15,12 @@ of the last client that sent ``command``. Sticks become body velocities through
 `pb_pursuit.sim2real.protocol.velocities_from_sticks`, reach the simulated drone after ``latency_s`` and are
 flown by the Simulator's Tello-like onboard controller, in real time. ``takeoff`` climbs to 0.8 m and answers
 once there ("error" if it cannot within 6 s); ``land`` descends and answers on the floor (or on whatever the
-drone came down on, once it has not sunk for ``STOPPED_SINKING_S``); a landed drone, or
-one whose motors were stopped, is held on the floor. Like a Tello, a flying drone that hears nothing for
-``auto_land_s`` (15 s) lands itself. A drone that came down on its side (a capture is a collision) refuses to
+drone came down on, once it has not sunk for ``STOPPED_SINKING_S``); a landed drone is held on the floor;
+``emergency`` stops the motors (the drone falls), and a takeoff is refused ("error") until it lies still. Sticks
+are taken only while a drone flies (a Tello ignores them on the floor and while it takes off). A takeoff or
+landing asked again while one is under way answers once it is done; asked by another client, it answers
+"error" to the client that was waiting. Like a Tello, a flying drone that hears nothing for ``auto_land_s``
+(15 s) lands itself. A drone that came down on its side (a capture is a collision) refuses to
 take off, as a Tello does, unless every drone is down: then the twin sets it upright where it lies (a little
 away from a wall it lies against), as the lab would between two flights, so that a flight day of many episodes
 goes on.
@@ -42,7 +45,7 @@ import time
 
 import numpy as np
 
-from pb_pursuit.common.checks import check_count, check_positive
+from pb_pursuit.common.checks import check_count, check_positive, is_number
 from pb_pursuit.sim2real import pose_stream, protocol
 
 log = logging.getLogger(__name__)
@@ -55,13 +58,16 @@ STOPPED_SINKING_S = 0.5  # a landing drone that has not sunk for this long is do
                          # it came down on: a drone on its side against a wall, on another drone)
 REST_HEIGHT = 0.1  # m: a parked drone's centre (its collider clear of the floor at reset)
 STATE_HZ = 10.0
+STILL_SPEED = 0.1  # m/s: a drone whose motors were stopped takes off again only once it moves slower than this
+COMMANDS = ("command", "takeoff", "land", "emergency", "stop", "streamon", "streamoff", "rc")
+QUERIES = ("battery?", "speed?", "time?", "height?", "temp?", "attitude?", "baro?", "tof?", "wifi?", "sdk?", "sn?")
 
 
 class _Drone:
     def __init__(self, ip: str, sock: socket.socket, start):
         self.ip, self.socket, self.start = ip, sock, np.asarray(start, dtype=float)
         self.client = None  # where replies go: the last sender of "command"
-        self.mode = "landed"  # landed, taking_off, flying, landing
+        self.mode = "landed"  # landed, taking_off, flying, landing, stopped (motors off by an emergency)
         self.sticks = collections.deque()  # (time it takes effect, sticks)
         self.current = (0, 0, 0, 0)
         self.pending = None  # the address waiting for takeoff's or land's "ok"
@@ -94,9 +100,12 @@ class TelloTwin:
             raise ValueError(f"bodies must name each of the {self.n} drones once, got {bodies!r}")
         self._pose_target = None if pose_port is None else (
             pose_host, check_count("pose_port", pose_port, minimum=1, maximum=65535))
-        if not 0.0 <= loss < 1.0:
+        if not is_number(loss) or not 0.0 <= loss < 1.0:
             raise ValueError(f"loss must be a fraction in [0, 1), got {loss!r}")
-        self.cmd_port, self.state_port = cmd_port, state_port
+        if not is_number(latency_s) or latency_s < 0:
+            raise ValueError(f"latency_s must be a finite number >= 0 [s], got {latency_s!r}")
+        self.cmd_port = check_count("cmd_port", cmd_port, minimum=1, maximum=65535)
+        self.state_port = check_count("state_port", state_port, minimum=1, maximum=65535)
         self.rc_full_scale = check_positive("rc_full_scale", rc_full_scale)
         self.yaw_full_scale = check_positive("yaw_full_scale", yaw_full_scale)
         self.latency_s, self.loss = float(latency_s), float(loss)
@@ -104,18 +113,24 @@ class TelloTwin:
         self._rng = np.random.default_rng(seed)
         if positions is None:
             positions = [[0.0, 0.8 * (k - (self.n - 1) / 2)] for k in range(self.n)]
-        positions = np.asarray(positions, dtype=float)
+        try:
+            positions = np.asarray(positions, dtype=float)
+        except (TypeError, ValueError):
+            positions = None
+        if positions is None or positions.ndim != 2 or positions.shape not in ((self.n, 2), (self.n, 3)) or \
+                not np.isfinite(positions).all():
+            raise ValueError(f"positions must be {self.n} finite [x, y] or [x, y, z] [m], one per drone")
         if positions.shape[1] == 2:
             positions = np.column_stack([positions, np.full(len(positions), REST_HEIGHT)])
-        self.sim = Simulator(n_drones=self.n, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz, seed=seed, arena=arena)
-        self.sim.reset(positions)
         self.dt = 1.0 / ctrl_hz
         self._lock = threading.Lock()
         self.drones: list[_Drone] = []
         self._running = False
         self._threads: list[threading.Thread] = []
         self._pose_socket = None
-        try:
+        self.sim = Simulator(n_drones=self.n, physics=physics, pyb_hz=pyb_hz, ctrl_hz=ctrl_hz, seed=seed, arena=arena)
+        try:  # whatever fails from here closes what was opened (the simulator's PyBullet connection, sockets)
+            self.sim.reset(positions)
             for k in range(self.n):
                 ip = f"{host_prefix}{first + k}"
                 sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -126,12 +141,13 @@ class TelloTwin:
                     raise OSError(exc.errno, f"the twin cannot serve drone {k} at {ip}:{cmd_port}: {exc.strerror} "
                                              f"(another twin or SDK server there?)") from None
                 self.drones.append(_Drone(ip, sock, positions[k]))
-        except OSError:
+            self._pose_time = time.monotonic()
+            if self._pose_target is not None:
+                self._pose_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                self._pose_socket.bind((pose_host, 0))  # sent from loopback, never from every interface
+        except BaseException:
             self.close()
             raise
-        self._pose_time = time.monotonic()
-        if self._pose_target is not None:
-            self._pose_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 
     @property
     def addresses(self) -> list[str]:
@@ -219,29 +235,46 @@ class TelloTwin:
                 self._send_states()
 
     def _handle(self, drone: _Drone, command: str, address) -> None:
-        drone.commands[command.split(" ")[0]] += 1
+        word = command.split(" ")[0]
+        drone.commands[word if word in COMMANDS or word in QUERIES else "other"] += 1
         sticks = protocol.parse_rc(command)
         with self._lock:
             if sticks is not None:
-                drone.sticks.append((time.monotonic() + self.latency_s, sticks))
+                if drone.mode == "flying":
+                    drone.sticks.append((time.monotonic() + self.latency_s, sticks))
                 return
             if command == "command":
                 drone.client = address
             elif command == "takeoff":
+                if drone.mode == "stopped":
+                    if np.linalg.norm(self.sim.state.vel[self.drones.index(drone)]) > STILL_SPEED:
+                        self._reply(drone, address, "error")  # still falling after its emergency
+                        return
+                    drone.mode = "landed"
+                    self.sim.arm_motors(np.arange(self.n) == self.drones.index(drone))
                 if drone.mode == "landed":
                     self._right_tipped()
-                if drone.mode in ("landed", "landing"):
-                    drone.mode, drone.pending, drone.climbing = "taking_off", address, 0.0
-                    return  # "ok" once at the takeoff height
-            elif command == "land":
-                if drone.mode in ("flying", "taking_off"):
-                    drone.mode, drone.pending, drone.not_sinking = "landing", address, 0.0
+                if drone.mode in ("landed", "landing", "taking_off"):
+                    if drone.mode != "taking_off":
+                        drone.climbing = 0.0
+                    drone.mode = "taking_off"
                     drone.sticks.clear()
                     drone.current = (0, 0, 0, 0)
+                    self._wait_for(drone, address)
+                    return  # "ok" once at the takeoff height
+            elif command == "land":
+                if drone.mode in ("flying", "taking_off", "landing"):
+                    if drone.mode != "landing":
+                        drone.not_sinking = 0.0
+                    drone.mode = "landing"
+                    drone.sticks.clear()
+                    drone.current = (0, 0, 0, 0)
+                    self._wait_for(drone, address)
                     return  # "ok" once on the floor
             elif command == "emergency":
-                drone.mode, drone.current = "landed", (0, 0, 0, 0)
+                drone.mode, drone.current, drone.pending = "stopped", (0, 0, 0, 0), None
                 drone.sticks.clear()
+                self.sim.cut_motors(np.arange(self.n) == self.drones.index(drone))
             elif command == "stop":
                 drone.sticks.clear()
                 drone.current = (0, 0, 0, 0)
@@ -253,11 +286,20 @@ class TelloTwin:
                 return
         self._reply(drone, address, "ok")
 
+    def _wait_for(self, drone: _Drone, address) -> None:
+        """``address`` now waits for the takeoff's or landing's answer. Another client that was waiting (for a
+        takeoff this landing cuts short, or for the same) is answered "error"; the same client asking again,
+        for the same or the other, gets one answer, when it is done (an "error" for what it asked before would
+        pass for the answer to what it asks now)."""
+        if drone.pending is not None and drone.pending != address:
+            self._reply(drone, drone.pending, "error")
+        drone.pending = address
+
     def _right_tipped(self) -> None:
         """Set every drone lying on its side upright where it lies, when all of them are down (under the lock)."""
         state = self.sim.state
         tipped = np.degrees(np.abs(state.rpy[:, :2])).max(axis=1) > TIPPED_DEG
-        if not tipped.any() or any(d.mode != "landed" for d in self.drones):
+        if not tipped.any() or any(d.mode not in ("landed", "stopped") for d in self.drones):
             return
         low, high = self.sim.arena.bounds()[:, :2] + np.array([[UPRIGHT_MARGIN], [-UPRIGHT_MARGIN]])
         positions = np.column_stack([np.clip(state.pos[:, :2], low, high), np.full(self.n, REST_HEIGHT)])
@@ -334,7 +376,7 @@ class TelloTwin:
 
     def _command(self, drone: _Drone, pos, vel, now: float) -> np.ndarray:
         """This tick's body velocity command of one drone, and its mode's progress (replies on arrival)."""
-        if drone.mode != "landed":
+        if drone.mode not in ("landed", "stopped"):
             drone.motor_time += self.dt
         if drone.mode in ("flying", "taking_off") and now - drone.heard > self.auto_land_s:
             log.warning("twin %s: nothing heard for %.0f s, landing itself (commands so far: %s)", drone.ip,
@@ -356,8 +398,8 @@ class TelloTwin:
                 drone.mode = "landed"
                 self._finish(drone)
             return np.array([0.0, 0.0, -SINK_SPEED, 0.0])
-        if drone.mode == "landed":
-            return np.array([0.0, 0.0, -SINK_SPEED, 0.0])  # held on the floor
+        if drone.mode in ("landed", "stopped"):
+            return np.array([0.0, 0.0, -SINK_SPEED, 0.0])  # held on the floor (stopped: no motor to hold it)
         while drone.sticks and drone.sticks[0][0] <= now:
             drone.current = drone.sticks.popleft()[1]
         return np.array(protocol.velocities_from_sticks(*drone.current, self.rc_full_scale, self.yaw_full_scale))

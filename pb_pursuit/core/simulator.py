@@ -261,10 +261,21 @@ class Simulator:
     def cut_motors(self, drones) -> None:
         """Stop the motors of the drones selected by ``drones`` ((n,) bool mask) until the next reset, as a
         crashed drone's firmware does; the others fly on."""
+        self._armed &= ~self._drone_mask(drones)
+
+    def arm_motors(self, drones) -> None:
+        """Start the motors of the drones selected by ``drones`` ((n,) bool mask) again after `cut_motors`, as a
+        drone's firmware does at its next takeoff (a reset starts every drone's), their onboard controllers
+        starting afresh: meanwhile their integrators wound up against motors that did not turn."""
+        mask = self._drone_mask(drones)
+        self._armed |= mask
+        self._controller_memory[mask] = 0.0
+
+    def _drone_mask(self, drones) -> np.ndarray:
         mask = np.asarray(drones)
         if mask.shape != (self.n_drones,) or mask.dtype != bool:
             raise ValueError(f"drones must be a boolean mask of shape ({self.n_drones},), got {mask!r}")
-        self._armed &= ~mask
+        return mask
 
     def _advance(self, flags):
         c = self._client

@@ -40,6 +40,19 @@ def test_free_fall_at_g_with_motors_off(make_sim):
     assert accel == pytest.approx(-GRAVITY, rel=2e-3)
 
 
+def test_cut_motors_drop_a_drone_and_armed_again_it_climbs_from_a_fresh_controller(make_sim):
+    sim = make_sim(2, physics="full")
+    sim.reset([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]])
+    sim.cut_motors(np.array([True, False]))
+    states = fly(sim, [[0, 0, 0, 0]] * 2, 2.0)  # long enough for its integrators to wind up against stopped motors
+    assert states[-1].pos[0, 2] < 0.1 and states[-1].pos[1, 2] == pytest.approx(1.0, abs=0.02)
+    sim.arm_motors(np.array([True, False]))
+    states = fly(sim, [[0, 0, 0.5, 0], [0, 0, 0, 0]], 2.0)
+    assert states[-1].pos[0, 2] > 0.6  # climbing at its command, not fighting its wound-up memory
+    with pytest.raises(ValueError, match="boolean mask of shape"):
+        sim.arm_motors([1, 0])
+
+
 @pytest.mark.parametrize("axis", [0, 1, 2])
 def test_velocity_step_response(make_sim, axis):
     sim = make_sim(1, physics="full")

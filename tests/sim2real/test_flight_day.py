@@ -297,7 +297,11 @@ def test_the_emergency_stop_ends_the_day_with_every_motor_off(config_file, caplo
         plant(day)
         result = day.run(3, seed=0)
         time.sleep(0.1)
-        assert day.twin.modes() == ["landed"] * 3  # motors off: on the floor
+        assert day.twin.modes() == ["stopped"] * 3  # motors off by the emergency
+        deadline = time.monotonic() + 3.0
+        while (day.twin.sim.state.pos[:, 2] >= 0.2).any() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert (day.twin.sim.state.pos[:, 2] < 0.2).all()  # fallen to the floor
         assert all(d.commands["emergency"] >= 1 for d in day.twin.drones)
     assert len(result["per_episode"]) == 1 and result["per_episode"][0]["reason"] == "emergency key"
     assert "EMERGENCY" in caplog.text

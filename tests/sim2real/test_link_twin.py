@@ -326,7 +326,10 @@ def test_after_an_emergency_the_link_refuses_to_take_off(state_port):
             link.emergency()
             with pytest.raises(TelloError, match="stopped by an emergency"):
                 link.takeoff()
-            assert twin.drones[0].commands["takeoff"] == 0 and not link.flying and twin.modes() == ["landed"]
+            assert wait_for(lambda: twin.modes() == ["stopped"])  # its motors stopped (they were, on the floor)
+            assert twin.drones[0].commands["takeoff"] == 0 and not link.flying
+            assert wait_for(lambda: np.linalg.norm(twin.sim.state.vel[0]) < 0.05)  # settled where it lies
+            time.sleep(1.0)  # its controller meanwhile winds up against the stopped motors
         finally:
             link.close()
         link.connect()  # closed and connected anew, it flies again
@@ -474,3 +477,87 @@ def test_a_second_twin_on_the_same_addresses_is_refused_naming_the_address():
         link = link_to(twin, 0)  # the first twin serves on, untouched
         assert link.query("battery?") == str(twin.drones[0].battery)
         link.close()
+
+
+def _ask(client, twin, k, text, timeout=8.0):
+    """``text`` to drone ``k`` from the socket ``client``; its answer, or None after ``timeout``."""
+    client.settimeout(timeout)
+    client.sendto(text.encode(), (twin.addresses[k], twin.cmd_port))
+    try:
+        return client.recvfrom(1024)[0].decode()
+    except TimeoutError:
+        return None
+
+
+def _client():
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    return sock
+
+
+def test_the_twin_takes_sticks_only_while_a_drone_flies_and_counts_unknown_words_as_one(state_port):
+    with TelloTwin(n_drones=1, state_port=state_port) as twin, _client() as client:
+        assert _ask(client, twin, 0, "command") == "ok"
+        for _ in range(200):  # on the floor: a Tello ignores them, and they must not fly at takeoff
+            client.sendto(b"rc 100 100 100 100", (twin.addresses[0], twin.cmd_port))
+        for k in range(50):
+            client.sendto(f"junk{k} 1 2".encode(), (twin.addresses[0], twin.cmd_port))
+        assert wait_for(lambda: twin.drones[0].commands["other"] == 50)
+        client.settimeout(1.0)
+        assert [client.recvfrom(1024)[0] for _ in range(50)] == [b"error"] * 50  # each junk word's answer
+        client.settimeout(0.2)
+        with pytest.raises(TimeoutError):
+            client.recvfrom(1024)  # nothing else: rc is never answered
+        assert len(twin.drones[0].sticks) == 0 and twin.drones[0].commands["rc"] == 200
+        assert _ask(client, twin, 0, "takeoff") == "ok"
+        time.sleep(0.5)
+        assert np.linalg.norm(twin.sim.state.vel[0]) < 0.3 and twin.drones[0].current == (0, 0, 0, 0)
+        assert _ask(client, twin, 0, "land") == "ok"
+
+
+def test_a_takeoff_cut_short_by_another_client_s_landing_answers_error_and_emergency_drops_the_drone(state_port):
+    with TelloTwin(n_drones=1, state_port=state_port) as twin, _client() as first, _client() as second:
+        assert _ask(first, twin, 0, "command") == "ok"
+        first.sendto(b"takeoff", (twin.addresses[0], twin.cmd_port))
+        assert wait_for(lambda: twin.modes() == ["taking_off"])
+        second.sendto(b"land", (twin.addresses[0], twin.cmd_port))
+        first.settimeout(1.0)
+        assert first.recvfrom(1024)[0] == b"error"  # the takeoff the landing cut short: "error" at once, ...
+        second.settimeout(10.0)
+        assert second.recvfrom(1024)[0] == b"ok" and twin.modes() == ["landed"]  # ... the landing on the floor
+        assert _ask(first, twin, 0, "takeoff") == "ok"
+        assert _ask(first, twin, 0, "takeoff") == "ok"  # asked again when up: "ok"
+        height = twin.sim.state.pos[0, 2]
+        assert _ask(first, twin, 0, "emergency") == "ok" and twin.modes() == ["stopped"]
+        assert _ask(first, twin, 0, "takeoff", timeout=2.0) == "error"  # falling: it refuses
+        time.sleep(0.6)
+        assert twin.sim.state.pos[0, 2] < min(height, 0.3) and twin.drones[0].pending is None  # on the floor
+        assert wait_for(lambda: np.linalg.norm(twin.sim.state.vel[0]) < 0.05, timeout=5.0)
+        assert _ask(first, twin, 0, "takeoff") == "ok" and twin.modes() == ["flying"]  # lying still: it flies again
+        assert _ask(first, twin, 0, "land") == "ok"
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"state_port": 70000}, "state_port must be an integer in"),
+    ({"cmd_port": 0}, "cmd_port must be an integer in"),
+    ({"latency_s": float("nan")}, "latency_s must be a finite number >= 0"),
+    ({"positions": [[0.0, 0.0, 0.1, 5.0]]}, "positions must be 1 finite"),
+])
+def test_bad_twin_settings_are_refused_before_anything_opens(options, message, monkeypatch):
+    from pb_pursuit.core import simulator
+
+    made = []
+    monkeypatch.setattr(simulator.Simulator, "__init__", lambda self, *a, **k: made.append(self) or None)
+    with pytest.raises(ValueError, match=message):
+        TelloTwin(n_drones=1, **options)
+    assert not made
+
+
+def test_a_twin_that_fails_after_its_simulator_opened_closes_it(monkeypatch):
+    from pb_pursuit.core import simulator
+
+    closed = []
+    monkeypatch.setattr(simulator.Simulator, "close", lambda self: closed.append(self))
+    with pytest.raises(ValueError):
+        TelloTwin(n_drones=1, positions=[[100.0, 0.0]])  # outside the room: the simulator refuses the start
+    assert len(closed) == 1

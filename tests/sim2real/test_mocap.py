@@ -106,6 +106,15 @@ def test_the_twin_source_estimates_velocity_and_goes_stale():
         assert not mocap.poses()["runner"].valid
 
 
+def wait_for(condition, timeout=3.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.01)
+    return False
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
@@ -135,6 +144,31 @@ def test_the_pose_stream_of_a_twin_reads_as_its_own_poses_and_survives_garbage()
         time.sleep(0.3)
         assert not any(pose.valid for pose in mocap.poses().values())  # the twin stopped: no frames, stale
         assert mocap.source._reader.is_alive()  # the junk did not stop the reader
+    finally:
+        mocap.close()
+
+
+def test_a_stream_frame_stamped_far_off_is_dropped_and_a_clock_that_changed_is_followed():
+    import json
+
+    port = free_port()
+    mocap = MocapAdapter("stream", {"port": port}, bodies=["runner"], up_axis="z")
+
+    def frame(t, x):
+        return json.dumps({"t": t, "bodies": {"runner": [x, 0, 1, 0, 0, 0, 1]}}).encode()
+
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+            for datagram in (frame(0.0, 0.0), frame(1e300, 9.0), frame(int("9" * 400), 9.0),
+                             b'{"t": 0.05, "bodies": {"runner": [9, 0, 1, 0, 0, 0, 0]}}', frame(0.1, 0.1)):
+                sender.sendto(datagram, ("127.0.0.1", port))
+                time.sleep(0.01)
+            assert wait_for(lambda: mocap.poses()["runner"].position[0] == pytest.approx(0.1))
+            assert mocap.source.errors == 2 and mocap.source._reader.is_alive()  # the zero quaternion: left out
+            for k in range(25):  # a sender restarted with another clock: followed after 20 frames
+                sender.sendto(frame(5000.0 + 0.01 * k, 1.0 + 0.01 * k), ("127.0.0.1", port))
+                time.sleep(0.005)
+            assert wait_for(lambda: mocap.poses()["runner"].position[0] == pytest.approx(1.24))
     finally:
         mocap.close()
 
