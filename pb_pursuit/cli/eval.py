@@ -2,9 +2,19 @@
 success rate with its Wilson 95% interval, the outcomes and the steps to reach, as a table and as JSON."""
 from __future__ import annotations
 
+import signal
 import time
 
-from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, policy_files, progress, write_result
+from pb_pursuit.cli.output import (
+    add_json_option,
+    check_outputs,
+    console,
+    errors,
+    fail,
+    policy_files,
+    progress,
+    write_result,
+)
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.common.vocabulary import DYNAMICS, SCENARIO_NAMES
 
@@ -33,9 +43,25 @@ def register(sub) -> None:
     parser.set_defaults(func=run)
 
 
+def _terminated(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def run(args) -> int:
     from pb_pursuit.eval import evaluate  # here, so that the command line starts without PyBullet
 
+    # SIGTERM as Ctrl-C: the worker processes are ended on the way out, not left running on their own
+    previous = signal.signal(signal.SIGTERM, _terminated)
+    try:
+        return _evaluate(args, evaluate)
+    except KeyboardInterrupt:
+        errors.print("[red]interrupted: the workers are stopped and no result was written[/red]")
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _evaluate(args, evaluate) -> int:
     try:
         check_outputs(args, inputs=policy_files(args.runner, args.chasers))
         with progress(f"{args.runner} runner vs {args.chasers} chasers, {args.scenario}", args.episodes) as advance:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -43,28 +44,64 @@ def write_result(args, data) -> None:
 
 def check_outputs(args, outputs: dict | None = None, inputs: tuple = ()) -> None:
     """ValueError before any work unless every file the command will write can be written without harm:
-    ``--json`` and ``outputs`` ({what: path}) must not be folders, lie under a regular file, repeat one another
-    or be one of the ``inputs`` the command reads."""
+    ``--json`` and ``outputs`` ({what: path}) must be paths of files (not empty, not folders, not devices,
+    pipes or links), in a folder this process can write (or create), not repeat one another nor be one of the
+    ``inputs`` the command reads; an existing ``--json`` file must hold JSON (a result it replaces)."""
     files = dict(outputs or {})
-    if getattr(args, "json", None):
+    if getattr(args, "json", None) is not None:
         files["--json"] = args.json
     written = {}
     read = {Path(path).resolve(): path for path in inputs}
     for what, path in files.items():
-        path = Path(path)
-        if path.is_dir():
-            raise ValueError(f"{what} {path} is a folder; give the path of a file")
-        for parent in path.parents:
-            if parent.exists():
-                if not parent.is_dir():
-                    raise ValueError(f"{what} {path}: {parent} is a file, not a folder")
-                break
-        resolved = path.resolve()
+        try:
+            resolved = _writable_file(what, path)
+        except OSError as exc:  # a name too long, say
+            raise ValueError(f"{what} {path}: {exc.strerror or exc}") from None
         if resolved in read:
             raise ValueError(f"{what} {path} is the input {read[resolved]}: it would be overwritten")
         if resolved in written:
             raise ValueError(f"{what} {path} is also {written[resolved]}: one would overwrite the other")
+        if what == "--json" and resolved.is_file() and not _holds_json(resolved):
+            raise ValueError(f"--json {path} exists and does not hold JSON: it would be lost; give a new path "
+                             f"or remove it")
         written[resolved] = what
+
+
+def _writable_file(what: str, path) -> Path:
+    """The resolved ``path`` of a file ``what`` may be written to (`check_outputs`), else ValueError."""
+    text = str(path)
+    if not text:
+        raise ValueError(f"{what} is empty; give the path of a file")
+    if text.endswith(("/", os.sep)):
+        raise ValueError(f"{what} {text} names a folder; give the path of a file")
+    path = Path(text)
+    if path.is_symlink():
+        raise ValueError(f"{what} {path} is a symbolic link: writing would replace the link; give the file itself")
+    if path.is_dir():
+        raise ValueError(f"{what} {path} is a folder; give the path of a file")
+    if path.exists() and not path.is_file():
+        raise ValueError(f"{what} {path} is not a regular file (a device, a pipe or a socket); give the path of "
+                         f"a file")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"{what} {path}: {parent} is a file, not a folder")
+            try:  # what the write will do: a temporary file beside it (or in the folder it creates under it)
+                tempfile.TemporaryFile(dir=parent).close()
+            except OSError as exc:
+                raise ValueError(f"{what} {path}: cannot write in {parent} ({exc.strerror or exc})") from None
+            break
+    return path.resolve()
+
+
+def _holds_json(path: Path) -> bool:
+    import json
+
+    try:
+        json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return False
+    return True
 
 
 def policy_files(runner: str, chasers: str) -> tuple:

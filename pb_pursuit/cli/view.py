@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, progress, write_result
+from pb_pursuit.cli.output import add_json_option, check_outputs, console, fail, policy_files, progress, write_result
 from pb_pursuit.cli.tables import results_table
 from pb_pursuit.common.atomic_write import atomic_path
 from pb_pursuit.common.checks import check_count
@@ -115,8 +115,7 @@ def run(args) -> int:
     what = f"{args.runner} runner vs {args.n_chasers} {args.chasers} chasers"
     with progress(f"{what}: " + (f"recording {args.video}" if args.video else "flying"), args.max_steps) as advance:
         try:
-            check_outputs(args, {"--video": args.video} if args.video else {},
-                          tuple(spec for spec in (args.runner, args.chasers) if Path(spec).suffix))
+            check_outputs(args, {"--video": args.video} if args.video else {}, policy_files(args.runner, args.chasers))
             result = play(runner=args.runner, chasers=args.chasers, n_chasers=args.n_chasers, scenario=args.scenario,
                           seed=args.seed, physics=args.physics, max_steps=args.max_steps, video=args.video,
                           every=args.every, width=args.width, height=args.height, progress=advance)

@@ -4,7 +4,7 @@ from __future__ import annotations
 from pb_pursuit.common.checks import MAX_EPISODES, MAX_SEED, MAX_WORKERS, check_choice, check_count
 from pb_pursuit.common.vocabulary import BACKENDS
 from pb_pursuit.eval.results import summarise
-from pb_pursuit.game import FlightGeometry
+from pb_pursuit.game import FlightGeometry, resolve_scenario
 
 
 def evaluate(runner: str, chasers: str, episodes: int, scenario: str = "paper-test", n_chasers: int = 2,
@@ -25,6 +25,11 @@ def evaluate(runner: str, chasers: str, episodes: int, scenario: str = "paper-te
     check_count("workers", workers, minimum=1, maximum=MAX_WORKERS)
     check_count("seed", seed, maximum=MAX_SEED)
     check_choice("backend", backend, BACKENDS)
+    if progress is not None and not callable(progress):
+        raise ValueError(f"progress must be a function of the number of episodes finished, or None, got "
+                         f"{progress!r}")
+    if runner_speed is not None and "runner_vmax" in game:
+        raise ValueError("give the runner's speed once: runner_speed or the game setting runner_vmax, not both")
     # the simulator only when episodes are flown: the flight laptop imports this package's results and specs
     from pb_pursuit.eval import backends
     from pb_pursuit.eval.episodes import EpisodeWorker, EvalJob
@@ -40,7 +45,10 @@ def evaluate(runner: str, chasers: str, episodes: int, scenario: str = "paper-te
                   game=tuple(sorted(settings.items())))
     here = EpisodeWorker(job)  # builds the game and both pilots here: every mistake is raised before any work
     seeds = [seed + e for e in range(episodes)]
-    if backend == "local" and workers == 1:
+    spread = not (backend == "local" and workers == 1)
+    if spread:
+        _check_picklable(job, here)
+    if not spread:
         rows = backends.run_here(here, seeds, progress)
     else:
         here.close()
@@ -48,6 +56,20 @@ def evaluate(runner: str, chasers: str, episodes: int, scenario: str = "paper-te
             rows = backends.run_ray(job, seeds, workers, ray_address, progress)
         else:
             rows = backends.run_pool(job, seeds, min(workers, episodes), progress)
-    scenario_name = scenario if isinstance(scenario, str) else scenario.name
+    scenario_name = resolve_scenario(scenario).name
     return {"runner": runner, "chasers": chasers, "n_chasers": n_chasers, "scenario": scenario_name, "angle": angle,
             "dynamics": dynamics, "runner_speed": runner_speed, "seed": seed, "game": dict(game), **summarise(rows)}
+
+
+def _check_picklable(job, here) -> None:
+    """ValueError (``here`` closed) unless ``job`` can go to worker processes or actors: a scenario given as a
+    lambda or a local function cannot."""
+    import pickle
+
+    try:
+        pickle.dumps(job)
+    except (pickle.PicklingError, AttributeError, TypeError) as exc:
+        here.close()
+        raise ValueError(f"with more than one worker the episodes are flown in other processes, and this job "
+                         f"cannot be sent there ({exc}); give the scenario as a module-level function, or use "
+                         f"workers=1") from None

@@ -54,3 +54,32 @@ def test_outputs_under_a_file_or_onto_a_folder_are_refused_before_the_work(tmp_p
     message = " ".join(capsys.readouterr().err.split())
     assert "is a file, not a folder" in message or "is a folder" in message
     assert blocker.read_text() == "keep me"
+
+
+@pytest.mark.parametrize("target, message", [
+    ("", "--json is empty; give the path of a file"),
+    ("{tmp}/newdir/", "names a folder; give the path of a file"),
+    ("/dev/null", "is not a regular file (a device, a pipe or a socket)"),
+    ("{link}", "is a symbolic link: writing would replace the link"),
+    ("{blocker}", "exists and does not hold JSON: it would be lost"),
+    ("/proc/result.json", "cannot write in /proc"),
+    ("{tmp}/" + "a" * 300 + ".json", "File name too long"),
+])
+def test_a_json_path_that_cannot_take_a_result_is_refused_before_the_work(tmp_path, blocker, capsys, target,
+                                                                          message):
+    link = tmp_path / "link.json"
+    link.symlink_to(blocker)
+    target = target.format(tmp=tmp_path, link=link, blocker=blocker)
+    assert main(["eval", "--runner", "apf", "--chasers", "pid", "--episodes", "1", "--json", target]) == 2
+    assert message in " ".join(capsys.readouterr().err.split())
+    assert blocker.read_text() == "keep me" and link.is_symlink() and not (tmp_path / "newdir").exists()
+
+
+def test_view_refuses_to_write_its_json_over_a_policy_it_flies_by_name(capsys):
+    from pb_pursuit.common.assets import shipped_policy_path
+
+    policy = shipped_policy_path("ams", "runner")
+    before = policy.read_bytes()
+    assert main(["view", "--runner", "ams", "--chasers", "pid", "--json", str(policy)]) == 2
+    assert "is the input" in " ".join(capsys.readouterr().err.split())
+    assert policy.read_bytes() == before

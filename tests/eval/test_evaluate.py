@@ -106,3 +106,20 @@ def test_a_shipped_policy_name_is_a_spec_and_a_missing_one_says_so(monkeypatch, 
     assert policy_spec("ppo", "runner") == str(tmp_path / "policies" / "ppo" / "runner.onnx")
     with pytest.raises(FileNotFoundError, match="no shipped 'ppo' chaser policy in this install"):
         policy_spec("ppo", "chaser")
+
+
+def _spawn_at_the_test_start(rng, config):
+    from pb_pursuit.game import paper_test_spawn
+
+    return paper_test_spawn(rng, config)
+
+
+def test_bad_python_requests_are_refused_before_any_episode():
+    with pytest.raises(ValueError, match="progress must be a function"):
+        evaluate("apf", "pid", 2, progress=5)
+    with pytest.raises(ValueError, match="runner_speed or the game setting runner_vmax, not both"):
+        evaluate("apf", "pid", 2, runner_speed=2.0, runner_vmax=3.0)
+    with pytest.raises(ValueError, match="cannot be sent there .*module-level function, or use workers=1"):
+        evaluate("apf", "pid", 2, scenario=lambda rng, config: _spawn_at_the_test_start(rng, config), workers=2)
+    result = evaluate("apf", "pid", 2, scenario=_spawn_at_the_test_start, max_steps=20)
+    assert result["scenario"] == "custom" and result["episodes"] == 2
