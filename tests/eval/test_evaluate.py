@@ -123,3 +123,57 @@ def test_bad_python_requests_are_refused_before_any_episode():
         evaluate("apf", "pid", 2, scenario=lambda rng, config: _spawn_at_the_test_start(rng, config), workers=2)
     result = evaluate("apf", "pid", 2, scenario=_spawn_at_the_test_start, max_steps=20)
     assert result["scenario"] == "custom" and result["episodes"] == 2
+
+
+def test_sigterm_ends_an_eval_and_its_workers_and_writes_nothing(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "result.json"
+    command = [sys.executable, "-m", "pb_pursuit.cli", "eval", "--runner", "apf", "--chasers", "pid", "--episodes",
+               "400", "--workers", "2", "--json", str(out)]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        workers, deadline = [], time.monotonic() + 60
+        while len(workers) < 3 and time.monotonic() < deadline:  # the forkserver and the pool's processes
+            time.sleep(0.5)
+            workers = _descendants(process.pid)
+        assert len(workers) >= 3, "the workers did not start"
+        process.send_signal(signal.SIGTERM)  # to the command alone, as `kill PID` does
+        assert process.wait(timeout=30) == 130
+        assert "interrupted" in process.stderr.read()
+    finally:
+        if process.poll() is None:
+            process.kill()
+        process.stderr.close()
+    deadline = time.monotonic() + 10
+    alive = workers
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.2)
+        alive = [pid for pid in alive if _running(pid)]
+    assert not alive and not out.exists() and not list(tmp_path.iterdir())
+
+
+def _descendants(pid: int) -> list[int]:
+    import subprocess
+
+    listed = subprocess.run(["ps", "-e", "-o", "pid=,ppid="], capture_output=True, text=True).stdout
+    parents = {int(child): int(parent) for child, parent in (line.split() for line in listed.splitlines())}
+    found, frontier = [], {pid}
+    while frontier:
+        frontier = {child for child, parent in parents.items() if parent in frontier}
+        found.extend(frontier)
+    return found
+
+
+def _running(pid: int) -> bool:
+    import os
+
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as handle:  # a zombie has ended: it only waits to be reaped
+        return handle.read().split(")")[-1].split()[0] != "Z"
