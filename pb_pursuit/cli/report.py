@@ -24,6 +24,10 @@ def run(args) -> int:
     png = Path(args.out) / "heatmap.png"
     try:
         check_outputs(args, {"the heatmap": png}, tuple(args.results))
+        given = [Path(path).resolve() for path in args.results]
+        repeated = sorted({str(path) for path in args.results if given.count(Path(path).resolve()) > 1})
+        if repeated:
+            raise ValueError(f"{repeated} given more than once: its episodes would count twice")
         rows = read_episodes(args.results)
         if not rows:
             raise ValueError(f"no finished episodes in {', '.join(args.results)}")

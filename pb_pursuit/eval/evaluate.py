@@ -28,6 +28,8 @@ def evaluate(runner: str, chasers: str, episodes: int, scenario: str = "paper-te
     if progress is not None and not callable(progress):
         raise ValueError(f"progress must be a function of the number of episodes finished, or None, got "
                          f"{progress!r}")
+    if ray_address is not None and backend != "ray":
+        raise ValueError(f"ray_address is for backend='ray'; backend={backend!r} flies the episodes here")
     if runner_speed is not None and "runner_vmax" in game:
         raise ValueError("give the runner's speed once: runner_speed or the game setting runner_vmax, not both")
     # the simulator only when episodes are flown: the flight laptop imports this package's results and specs

@@ -83,3 +83,10 @@ def test_view_refuses_to_write_its_json_over_a_policy_it_flies_by_name(capsys):
     assert main(["view", "--runner", "ams", "--chasers", "pid", "--json", str(policy)]) == 2
     assert "is the input" in " ".join(capsys.readouterr().err.split())
     assert policy.read_bytes() == before
+
+
+def test_report_refuses_a_results_file_given_twice(tmp_path, capsys):
+    results = tmp_path / "results.jsonl"
+    results.write_text("{}\n")
+    assert main(["report", str(results), str(tmp_path / "." / "results.jsonl"), "--out", str(tmp_path / "r")]) == 2
+    assert "given more than once: its episodes would count twice" in " ".join(capsys.readouterr().err.split())

@@ -117,6 +117,8 @@ def _spawn_at_the_test_start(rng, config):
 def test_bad_python_requests_are_refused_before_any_episode():
     with pytest.raises(ValueError, match="progress must be a function"):
         evaluate("apf", "pid", 2, progress=5)
+    with pytest.raises(ValueError, match="ray_address is for backend='ray'"):
+        evaluate("apf", "pid", 2, ray_address="ray://10.0.0.1:10001")
     with pytest.raises(ValueError, match="runner_speed or the game setting runner_vmax, not both"):
         evaluate("apf", "pid", 2, runner_speed=2.0, runner_vmax=3.0)
     with pytest.raises(ValueError, match="cannot be sent there .*module-level function, or use workers=1"):
