@@ -51,7 +51,13 @@ def latest(checkpoint: Path) -> tuple[Path, dict] | None:
     checkpoint = Path(checkpoint)
     if not checkpoint.is_dir():
         return None
-    for folder in [*_numbered(checkpoint), checkpoint]:  # newest first, the earlier layout last
+    numbered = _numbered(checkpoint)
+    if numbered:
+        problem = _problem(numbered[0])
+        if problem:  # written whole and numbered last: only something outside the run can have changed it
+            raise ValueError(f"checkpoint {numbered[0]} is damaged ({problem}); restore it from a copy of the run, "
+                             f"or remove {checkpoint} to train the phase again from its start")
+    for folder in [*numbered, checkpoint]:  # newest first, the earlier layout last
         progress = _agreeing(folder)
         if progress is None:
             continue
@@ -75,20 +81,29 @@ def _numbered(checkpoint: Path) -> list[Path]:
 
 def _agreeing(folder: Path) -> dict | None:
     """The progress of the checkpoint in ``folder`` when its model is of the same step, else None."""
-    if not ((folder / PROGRESS).is_file() and (folder / MODEL).is_file()):
+    problem = _problem(folder)
+    if problem:
+        log.warning("checkpoint %s: %s: not resumed from", folder, problem)
         return None
+    return json.loads((folder / PROGRESS).read_text(encoding="utf-8"))
+
+
+def _problem(folder: Path) -> str:
+    """Why the checkpoint in ``folder`` cannot be resumed from (a file missing or unreadable, a model and a progress
+    of different steps), or ""."""
+    missing = [name for name in (MODEL, PROGRESS) if not (folder / name).is_file()]
+    if missing:
+        return f"no {' and no '.join(missing)}"
     try:
         progress = json.loads((folder / PROGRESS).read_text(encoding="utf-8"))
         with zipfile.ZipFile(folder / MODEL) as archive:
             model_steps = json.loads(archive.read("data"))["num_timesteps"]
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
-        log.warning("checkpoint %s is not readable (%s): not resumed from", folder, exc)
-        return None
-    if progress.get("steps") != model_steps:
-        log.warning("checkpoint %s holds a model of step %s and the progress of step %s (a save cut short): not "
-                    "resumed from", folder, model_steps, progress.get("steps"))
-        return None
-    return progress
+    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
+        return f"not readable: {type(exc).__name__}: {exc}"
+    if not isinstance(progress, dict) or progress.get("steps") != model_steps:
+        steps = progress.get("steps") if isinstance(progress, dict) else None
+        return f"a model of step {model_steps} and the progress of step {steps} (a save cut short)"
+    return ""
 
 
 def _lists_its_best(checkpoint: Path, progress: dict) -> bool:

@@ -198,7 +198,7 @@ def _learner(run, recipe, phase: Phase, venv, checkpoint: Path | None, seed: int
     settings = recipe.ppo_for(phase.team)
     ppo.use_threads(settings)
     if checkpoint is not None:
-        venv = team_envs.normalized(venv, recipe, load_statistics(checkpoint / STATISTICS),
+        venv = team_envs.normalized(venv, recipe, load_statistics(checkpoint / STATISTICS, recipe.ppo.normalize),
                                     training=settings.update_normalization)
         model = _load(settings, checkpoint / MODEL, venv)
     elif phase.warm_from is not None:
@@ -224,7 +224,7 @@ def warm_learner(recipe: Recipe, source: Path, venv, seed: int, tensorboard_log:
     folder ``source``, its input layer widened (new inputs at zero weight) when ``venv``'s observations are
     wider; returns (model, normalised venv)."""
     settings = recipe.ppo_for(team)
-    statistics = load_statistics(source / STATISTICS)
+    statistics = load_statistics(source / STATISTICS, recipe.ppo.normalize)
     previous = _load(settings, source / MODEL, None)
     old_width, new_width = previous.observation_space.shape[0], venv.observation_space.shape[0]
     weights = None  # where the old network's inputs go in the new one's, when the observations are wider

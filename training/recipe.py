@@ -29,7 +29,15 @@ import re
 from importlib import resources
 from pathlib import Path
 
-from pb_pursuit.common.checks import check_choice, check_count, check_keys, check_switch, is_count
+from pb_pursuit.common.checks import (
+    MAX_EPISODES,
+    MAX_SEED,
+    check_choice,
+    check_count,
+    check_keys,
+    check_switch,
+    is_count,
+)
 from pb_pursuit.common.vocabulary import ROLES, UPDATE_PRECISIONS
 from pb_pursuit.common.yaml_files import excerpt, read_yaml
 
@@ -38,6 +46,9 @@ LR_SCHEDULES = ("linear", "constant")
 SCHEDULE_KINDS = ("ams", "direct", "fixed")
 TERMINALS = ("keep", "zero")
 GAME_EXTRAS = ("scenario", "randomization", "latency")
+MAX_ROLLOUT = 2**22  # transitions of one rollout buffer (the paper's: 10,240)
+MAX_TRAINING_STEPS = 10**12  # env steps of one budget (the paper trained each phase for millions)
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._=+,-]*")  # a recipe's name is its run's folder (a sweep's: NAME-KEY=V)
 
 
 def recipe_names() -> list[str]:
@@ -116,9 +127,12 @@ class PPOSettings:
 
     def check(self, at):
         check_count(f"{at}.n_envs", self.n_envs, minimum=1, maximum=256)
-        check_count(f"{at}.n_steps", self.n_steps, minimum=2)
-        check_count(f"{at}.batch_size", self.batch_size, minimum=2)
-        check_count(f"{at}.n_epochs", self.n_epochs, minimum=1)
+        check_count(f"{at}.n_steps", self.n_steps, minimum=2, maximum=MAX_ROLLOUT)
+        check_count(f"{at}.batch_size", self.batch_size, minimum=2, maximum=MAX_ROLLOUT)
+        check_count(f"{at}.n_epochs", self.n_epochs, minimum=1, maximum=1000)
+        if self.n_envs * self.n_steps > MAX_ROLLOUT:
+            raise ValueError(f"{at}.n_envs x n_steps (the rollout buffer) must be at most {MAX_ROLLOUT} transitions, "
+                             f"got {self.n_envs} x {self.n_steps}")
         _number(f"{at}.learning_rate", self.learning_rate, 0, 1, strict_minimum=True)
         check_choice(f"{at}.lr_schedule", self.lr_schedule, LR_SCHEDULES)
         _number(f"{at}.ent_coef", self.ent_coef, 0)
@@ -126,8 +140,10 @@ class PPOSettings:
         _number(f"{at}.gae_lambda", self.gae_lambda, 0, 1)
         _number(f"{at}.gamma", self.gamma, 0, 1, strict_minimum=True)
         if not isinstance(self.net_arch, tuple) or not self.net_arch or \
+                len(self.net_arch) > 16 or \
                 not all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= 4096 for w in self.net_arch):
-            raise ValueError(f"{at}.net_arch must be a list of layer widths in [1, 4096], got {excerpt(self.net_arch)}")
+            raise ValueError(f"{at}.net_arch must be a list of 1 to 16 layer widths in [1, 4096], got "
+                             f"{excerpt(self.net_arch)}")
         check_choice(f"{at}.activation", self.activation, ACTIVATIONS)
         _number(f"{at}.log_std_init", self.log_std_init, -5, 2)
         check_switch(f"{at}.use_sde", self.use_sde)
@@ -182,13 +198,13 @@ class PhaseRule:
     validate_episodes: int = 100
 
     def check(self, at):
-        check_count(f"{at}.max_steps", self.max_steps, minimum=1)
-        check_count(f"{at}.min_episodes", self.min_episodes, minimum=1)
-        check_count(f"{at}.window", self.window, minimum=1)
+        check_count(f"{at}.max_steps", self.max_steps, minimum=1, maximum=MAX_TRAINING_STEPS)
+        check_count(f"{at}.min_episodes", self.min_episodes, minimum=1, maximum=MAX_TRAINING_STEPS)
+        check_count(f"{at}.window", self.window, minimum=1, maximum=MAX_TRAINING_STEPS)
         _number(f"{at}.min_delta", self.min_delta, 0)
         check_choice(f"{at}.select", self.select, ("last", "best"))
-        check_count(f"{at}.validate_every", self.validate_every, minimum=1)
-        check_count(f"{at}.validate_episodes", self.validate_episodes, minimum=1)
+        check_count(f"{at}.validate_every", self.validate_every, minimum=1, maximum=MAX_TRAINING_STEPS)
+        check_count(f"{at}.validate_episodes", self.validate_episodes, minimum=1, maximum=MAX_EPISODES)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -216,7 +232,7 @@ class ScheduleSettings:
 
     def check(self, at):
         check_choice(f"{at}.kind", self.kind, SCHEDULE_KINDS)
-        check_count(f"{at}.cold_start_steps", self.cold_start_steps)
+        check_count(f"{at}.cold_start_steps", self.cold_start_steps, maximum=MAX_TRAINING_STEPS)
         check_choice(f"{at}.first_team", self.first_team, ROLES)
         check_count(f"{at}.k_max", self.k_max, minimum=1, maximum=100)
         _number(f"{at}.eta", self.eta, 0, 1)
@@ -224,12 +240,13 @@ class ScheduleSettings:
         if self.kind == "ams" and self.min_phases > self.k_max:
             raise ValueError(f"{at}.min_phases ({self.min_phases}) must be at most k_max ({self.k_max}): the eta "
                              f"test would never be applied")
-        check_count(f"{at}.eval_episodes", self.eval_episodes, minimum=1)
+        check_count(f"{at}.eval_episodes", self.eval_episodes, minimum=1, maximum=MAX_EPISODES)
         check_choice(f"{at}.eval_scenario", self.eval_scenario, ("random", "paper-test", "flight-geometry"))
-        check_count(f"{at}.checkpoint_steps", self.checkpoint_steps, minimum=1)
-        check_count(f"{at}.direct_steps", self.direct_steps)
-        check_count(f"{at}.imitation_steps", self.imitation_steps, minimum=1)
-        check_count(f"{at}.imitation_gradient_steps", self.imitation_gradient_steps, minimum=1)
+        check_count(f"{at}.checkpoint_steps", self.checkpoint_steps, minimum=1, maximum=MAX_TRAINING_STEPS)
+        check_count(f"{at}.direct_steps", self.direct_steps, maximum=MAX_TRAINING_STEPS)
+        check_count(f"{at}.imitation_steps", self.imitation_steps, minimum=1, maximum=MAX_ROLLOUT)
+        check_count(f"{at}.imitation_gradient_steps", self.imitation_gradient_steps, minimum=1,
+                    maximum=MAX_TRAINING_STEPS)
         from pb_pursuit.training.imitation import teachers
 
         for team, teacher in self.imitate:
@@ -372,6 +389,8 @@ def _merged(path: Path, seen: tuple) -> dict:
         raise ValueError(f"recipe {path}: 'extends' runs in a circle through {parent_path}")
     base = _merged(parent_path, seen + (path.resolve(),))
     for key, value in data.items():
+        if value is None and isinstance(base.get(key), dict):
+            continue  # a section left empty (its keys commented out) keeps the parent's
         if isinstance(value, dict) and isinstance(base.get(key), dict):
             base[key] = {**base[key], **value}
         else:
@@ -382,14 +401,15 @@ def _merged(path: Path, seen: tuple) -> dict:
 def from_dict(data: dict, source: str = "") -> Recipe:
     """A checked `Recipe` from plain data (a recipe file's mapping, or `Recipe.as_dict`)."""
     check_keys("recipe", data, TOP_KEYS)
-    if not isinstance(data.get("name"), str) or not data["name"]:
-        raise ValueError("name must be a non-empty string")
+    if not isinstance(data.get("name"), str) or not _NAME.fullmatch(data["name"]):
+        raise ValueError(f"name must be a word of letters, digits and . _ - = + , (it names the run's folder), "
+                         f"got {excerpt(data.get('name'))}")
     if not isinstance(data.get("description", ""), str):
         raise ValueError("description must be a string")
-    seed = check_count("seed", data.get("seed", 0))
+    seed = check_count("seed", data.get("seed", 0), maximum=MAX_SEED)
     sections = {}
     for key, cls in SECTIONS.items():
-        values = dict(check_keys(key, data.get(key) or {}, [f.name for f in dataclasses.fields(cls)], f"{key}."))
+        values = dict(check_keys(key, _section(data, key), [f.name for f in dataclasses.fields(cls)], f"{key}."))
         if key == "ppo" and "net_arch" in values:
             values["net_arch"] = tuple(values["net_arch"]) if isinstance(values["net_arch"], list) \
                 else values["net_arch"]
@@ -406,11 +426,11 @@ def from_dict(data: dict, source: str = "") -> Recipe:
         section = cls(**values)
         section.check(key)
         sections[key] = section
-    game = data.get("game") or {}
+    game = _section(data, "game")
     if not isinstance(game, dict):
         raise ValueError(f"game must be a mapping, got {excerpt(game)}")
     _check_game(game)
-    chaser = dict(check_keys("ppo_chaser", data.get("ppo_chaser") or {},
+    chaser = dict(check_keys("ppo_chaser", _section(data, "ppo_chaser"),
                              [f.name for f in dataclasses.fields(PPOSettings) if f.name not in CHASER_SHARED],
                              "ppo_chaser."))
     if "net_arch" in chaser and isinstance(chaser["net_arch"], list):
@@ -418,7 +438,7 @@ def from_dict(data: dict, source: str = "") -> Recipe:
     dataclasses.replace(sections["ppo"], **chaser).check("ppo_chaser")
     team_phases = {}
     for key in TEAM_PHASES:
-        overrides = dict(check_keys(key, data.get(key) or {}, [f.name for f in dataclasses.fields(PhaseRule)],
+        overrides = dict(check_keys(key, _section(data, key), [f.name for f in dataclasses.fields(PhaseRule)],
                                     f"{key}."))
         dataclasses.replace(sections["phase"], **overrides).check(key)
         team_phases[key] = tuple(sorted(overrides.items()))
@@ -445,6 +465,16 @@ def from_dict(data: dict, source: str = "") -> Recipe:
                          f"empty ones. Set update_normalization: true, or clone the {held[0]}")
     recipe.variants()  # every run of a sweep is checked now, not when its turn comes
     return recipe
+
+
+def _section(data: dict, key: str) -> dict:
+    """The mapping of section ``key``: {} when it is absent or left empty (null), ValueError for anything else."""
+    value = data.get(key)
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ValueError(f"{key} must be a mapping of settings, got {excerpt(value)}")
+    return value
 
 
 def _by_team(at: str, mapping) -> tuple:
@@ -477,6 +507,8 @@ def _check_policy(at: str, spec, role: str) -> None:
         raise ValueError(f"{at} must be a {role} policy: one of {built_in}, a shipped one "
                          f"({', '.join(SHIPPED_POLICIES)}) or the path of a {' or '.join(FILE_SUFFIXES)} file, got "
                          f"{excerpt(spec)}")
+    if not Path(spec).is_file():
+        raise ValueError(f"{at}: {spec} is not a file (a policy file is read when the phase that flies it starts)")
 
 
 def _check_teachers(recipe: Recipe) -> None:

@@ -25,11 +25,13 @@ from __future__ import annotations
 
 import json
 import subprocess
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from pb_pursuit.common.atomic_write import atomic_path, remove_orphans, write_json
+from pb_pursuit.common.vocabulary import ROLES
 from pb_pursuit.training.recipe import TEAM_PHASES, Recipe, from_dict
 
 MANIFEST = "manifest.json"
@@ -92,11 +94,17 @@ class RunDirectory:
             raise ValueError(f"{path} is not a readable manifest: {exc}") from None
         if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
             raise ValueError(f"{path} is not a format-{FORMAT} manifest of pb_pursuit training")
+        problem = _layout_problem(manifest)
+        if problem:
+            raise ValueError(f"{path} is damaged: {problem}; restore it (from version control or a copy of the run)")
         return cls(root, manifest)
 
     @property
     def recipe(self) -> Recipe:
-        return from_dict(self.manifest["recipe"], source=self.manifest.get("recipe_source", ""))
+        try:
+            return from_dict(self.manifest["recipe"], source=self.manifest.get("recipe_source", ""))
+        except ValueError as exc:
+            raise ValueError(f"{self.root / MANIFEST}: its recipe: {exc}") from None
 
     def amend(self, settings: dict, check=None) -> None:
         """Change ``settings`` ({"phase_runner.window": 3000, ...}, keys of the `AMENDABLE` sections or in
@@ -167,11 +175,27 @@ def save_statistics(path: Path, statistics: dict | None) -> None:
         np.savez(handle, **{k: np.asarray(v) for k, v in statistics.items()})
 
 
-def load_statistics(path: Path) -> dict | None:
+STATISTICS_KEYS = ("mean", "var", "count", "ret_mean", "ret_var", "ret_count")  # VecNormalize's
+
+
+def load_statistics(path: Path, required: bool = False) -> dict | None:
+    """The statistics `save_statistics` wrote to ``path``; None where there are none (a recipe that does not
+    normalise), or ValueError naming the file where they are ``required`` (a policy of a normalising recipe would
+    otherwise see its observations unscaled) or damaged."""
     if not path.is_file():
+        if required:
+            raise ValueError(f"{path} is missing: the recipe normalises observations, and the policy beside it was "
+                             f"trained on scaled ones; restore it (from a copy of the run)")
         return None
-    with np.load(path, allow_pickle=False) as data:
-        return {k: (data[k] if data[k].ndim else float(data[k])) for k in data.files}
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            statistics = {k: (data[k] if data[k].ndim else float(data[k])) for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{path} is damaged ({type(exc).__name__}: {exc}); restore it") from None
+    missing = [k for k in STATISTICS_KEYS if k not in statistics]
+    if missing:
+        raise ValueError(f"{path} lacks {missing} of the observation statistics; restore it")
+    return statistics
 
 
 def save_episodes(path: Path, returns, lengths, outcomes) -> None:
@@ -185,3 +209,18 @@ def load_episodes(path: Path) -> dict:
     with np.load(path, allow_pickle=False) as data:
         return {"returns": data["returns"].tolist(), "lengths": data["lengths"].tolist(),
                 "outcomes": data["outcomes"].tolist()}
+
+
+def _layout_problem(manifest: dict) -> str:
+    """What is missing or malformed in a manifest's layout (what resuming, reporting and shipping read), or ""."""
+    if not isinstance(manifest.get("recipe"), dict):
+        return "its recipe is not a mapping"
+    if not isinstance(manifest.get("finished"), bool):
+        return "its finished is not true or false"
+    phases = manifest.get("phases")
+    if not isinstance(phases, list):
+        return "its phases are not a list"
+    for k, phase in enumerate(phases):
+        if not isinstance(phase, dict) or not isinstance(phase.get("phase"), str) or phase.get("team") not in ROLES:
+            return f"its phase {k} lacks a name or a team (runner or chaser)"
+    return ""

@@ -49,6 +49,8 @@ def ship(run_dir, name: str, destination=None, unfinished: bool = False, episode
     roles = [role for role in ("runner", "chaser") if run.last_of(role) and (run.root / f"{role}.onnx").is_file()]
     if not roles:
         raise ValueError(f"{run.root} has no trained policy yet (no runner.onnx or chaser.onnx)")
+    root = Path(destination) if destination is not None else POLICIES
+    _check_replaceable(root / name)
     write_report(run)
     evaluations = []
     for role in roles:
@@ -56,7 +58,6 @@ def ship(run_dir, name: str, destination=None, unfinished: bool = False, episode
             if progress is not None:
                 progress(f"{name} {role} against {opponent}")
             evaluations.append(_evaluate(run.root / f"{role}.onnx", name, role, opponent, episodes, workers))
-    root = Path(destination) if destination is not None else POLICIES
     folder, staging = root / name, root / f".{name}.staging"
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir(parents=True)
@@ -72,6 +73,20 @@ def ship(run_dir, name: str, destination=None, unfinished: bool = False, episode
     staging.rename(folder)
     shutil.rmtree(retired, ignore_errors=True)
     return folder
+
+
+def _check_replaceable(folder: Path) -> None:
+    """ValueError unless ``folder`` is free or holds a shipped policy, which shipping replaces: anything else
+    there (a training run, say) would be deleted."""
+    if not folder.exists():
+        return
+    shipped = {"runner.onnx", "chaser.onnx", "README.md", MANIFEST, *FIGURES.values()}
+    foreign = [] if folder.is_dir() else [folder.name]
+    if folder.is_dir():
+        foreign = sorted(entry.name for entry in folder.iterdir() if entry.name not in shipped or entry.is_dir())
+    if foreign:
+        raise ValueError(f"{folder} exists and is not a shipped policy (it holds {foreign[:5]}); shipping would "
+                         f"delete it: give another --out, or move it away")
 
 
 def _last_phase(run: RunDirectory) -> str:

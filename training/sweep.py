@@ -46,7 +46,10 @@ def run_sweep(config=None, out=None, resume=None, workers: int = 1, backend: str
         path = root / SWEEP
         if not path.is_file():
             raise ValueError(f"{root} is not a sweep (no {SWEEP})")
-        recipe = from_dict(json.loads(path.read_text(encoding="utf-8"))["recipe"])
+        try:
+            recipe = from_dict(json.loads(path.read_text(encoding="utf-8"))["recipe"])
+        except (ValueError, KeyError, TypeError) as exc:  # not JSON, no recipe, or a recipe that is wrong
+            raise ValueError(f"{path} is damaged ({type(exc).__name__}: {exc}); restore it") from None
     else:
         recipe = load_recipe(config)
         if not recipe.sweep:

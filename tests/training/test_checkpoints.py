@@ -68,6 +68,38 @@ def test_a_save_keeps_the_best_it_names_and_a_resume_drops_one_kept_after_it(tmp
     assert names(checkpoint) == ["2", "best-512"]
 
 
+@pytest.mark.parametrize("damage, problem", [
+    (lambda folder: (folder / "progress.json").unlink(), r"no progress.json"),
+    (lambda folder: (folder / "model.zip").unlink(), r"no model.zip"),
+    (lambda folder: (folder / "model.zip").write_bytes(b"trunc"), r"not readable: BadZipFile"),
+])
+def test_a_damaged_checkpoint_is_refused_and_nothing_is_removed(tmp_path, damage, problem):
+    """A numbered checkpoint is written whole: one that is incomplete was changed from outside, and resuming past
+    it would train the phase again from its start and delete the policy it kept."""
+    checkpoint = tmp_path / "checkpoint"
+    (checkpoint / "best-256").mkdir(parents=True)
+    (checkpoint / "best-256" / "score.json").write_text("{}")
+    damage(checkpoints.save(checkpoint, model_of(512), progress(512, best="best-256")))
+    with pytest.raises(ValueError, match=rf"checkpoint .*/1 is damaged \({problem}.*restore it"):
+        checkpoints.latest(checkpoint)
+    assert names(checkpoint) == ["1", "best-256"]
+
+
+def test_observation_statistics_a_normalising_recipe_needs_are_refused_missing_or_damaged(tmp_path):
+    from pb_pursuit.training.run_dir import load_statistics, save_statistics
+
+    path = tmp_path / "normalization.npz"
+    assert load_statistics(path) is None  # a recipe that does not normalise has none
+    with pytest.raises(ValueError, match="normalization.npz is missing: the recipe normalises"):
+        load_statistics(path, required=True)
+    path.write_bytes(b"PK\x03\x04trunc")
+    with pytest.raises(ValueError, match="normalization.npz is damaged"):
+        load_statistics(path)
+    save_statistics(path, {"mean": [0.0], "var": [1.0]})
+    with pytest.raises(ValueError, match=r"lacks \['count', 'ret_mean'"):
+        load_statistics(path)
+
+
 def earlier_layout(checkpoint, model_steps, progress_steps, best_steps=None, validations=((0, 0.5), (256, 0.7))):
     """A checkpoint as the earlier code wrote it: three files directly in checkpoint/, one at a time."""
     checkpoint.mkdir(parents=True)

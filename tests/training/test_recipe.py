@@ -84,6 +84,16 @@ def write(tmp_path, text, name="r.yaml"):
     ("name: x\nschedul: {}\n", "schedul"),
     ("name: x\nextends: .nan\n", "extends"),
     ("ppo: {}\n", "name"),
+    ("name: /tmp/elsewhere\n", "name must be a word"),
+    ("name: x\nseed: 1099511627776\n", "seed must be an integer in"),
+    ("name: x\nppo: {n_steps: 1000000000000}\n", "ppo.n_steps"),
+    ("name: x\nppo: {n_envs: 256, n_steps: 65536}\n", "ppo.n_envs x n_steps"),
+    ("name: x\nppo: {n_epochs: 1000000000000}\n", "ppo.n_epochs"),
+    ("name: x\nppo: {net_arch: [64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64, 64]}\n",
+     "ppo.net_arch must be a list of 1 to 16"),
+    ("name: x\nphase: {max_steps: 1000000000000000000000000000000}\n", "phase.max_steps"),
+    ("name: x\nschedule: {eval_episodes: 1000000000000000}\n", "schedule.eval_episodes"),
+    ("name: x\nppo: 0\n", "ppo must be a mapping"),
 ])
 def test_a_bad_recipe_names_the_file_and_the_key(tmp_path, text, named):
     path = write(tmp_path, text)
@@ -101,6 +111,11 @@ def test_extends_merges_sections_and_refuses_a_circle(tmp_path):
     write(tmp_path, "extends: c.yaml\nname: d\n", "d.yaml")
     with pytest.raises(ValueError, match="circle"):
         load_recipe(tmp_path / "c.yaml")
+
+
+def test_a_section_left_empty_keeps_the_parent_s_settings(tmp_path):
+    write(tmp_path, "extends: smoke\nname: child\nppo:\n  # n_envs: 8\n", "child.yaml")
+    assert load_recipe(tmp_path / "child.yaml").ppo == load_recipe("smoke").ppo
 
 
 def test_a_recipe_is_a_yaml_file_or_a_shipped_name():
@@ -140,6 +155,10 @@ def test_an_opponent_is_checked_against_the_policies_its_role_can_fly(tmp_path):
         load_recipe(write(tmp_path, "name: x\nschedule: {opponents: {chaser: pdi}}\n"))
     with pytest.raises(ValueError, match=r"schedule.opponents key must be one of \['runner', 'chaser'\], got 1"):
         load_recipe(write(tmp_path, "name: x\nschedule: {opponents: {1: pid}}\n"))
-    recipe = load_recipe(write(tmp_path, "name: x\nschedule: {opponents: {chaser: ams, runner: runs/x/runner.onnx},"
+    with pytest.raises(ValueError, match="schedule.opponents.runner: runs/x/runner.onnx is not a file"):
+        load_recipe(write(tmp_path, "name: x\nschedule: {opponents: {runner: runs/x/runner.onnx}}\n"))
+    exported = tmp_path / "runner.onnx"
+    exported.write_bytes(b"")  # read when the phase that flies it starts
+    recipe = load_recipe(write(tmp_path, f"name: x\nschedule: {{opponents: {{chaser: ams, runner: {exported}}},"
                                          " kind: fixed, phases: [{team: chaser, opponent: apf}]}\n"))
-    assert recipe.schedule.opponent("runner") == "ams" and recipe.schedule.opponent("chaser") == "runs/x/runner.onnx"
+    assert recipe.schedule.opponent("runner") == "ams" and recipe.schedule.opponent("chaser") == str(exported)

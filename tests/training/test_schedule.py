@@ -212,6 +212,12 @@ def test_shipping_refuses_an_unfinished_run_unless_asked(smoke_run, tmp_path):
     folder = ship(unfinished, "ppo", destination=tmp_path / "policies", unfinished=True, episodes=1)
     assert "**Not converged: a snapshot of a schedule still in progress** (last finished phase S1)" in \
         (folder / "README.md").read_text()
+    shutil.copytree(smoke_run.root, tmp_path / "policies" / "direct")  # a training run where a policy would go
+    listing = sorted(p.relative_to(tmp_path) for p in (tmp_path / "policies").rglob("*"))
+    with pytest.raises(ValueError, match=r"direct exists and is not a shipped policy \(it holds \[.*shipping "
+                                         r"would delete it"):
+        ship(unfinished, "direct", destination=tmp_path / "policies", unfinished=True, episodes=1)
+    assert sorted(p.relative_to(tmp_path) for p in (tmp_path / "policies").rglob("*")) == listing
 
 
 def test_a_run_adopts_another_run_s_cold_start(smoke_run, tmp_path):
@@ -369,3 +375,27 @@ def test_a_start_killed_while_writing_its_manifest_does_not_block_the_folder(tmp
     (tmp_path / "other" / "notes.txt").write_text("mine")
     with pytest.raises(ValueError, match="exists and is not empty"):  # what is not an orphan stays refused
         RunDirectory.create(tmp_path / "other", load_recipe("smoke"), environment={})
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda m: m.pop("recipe"), "its recipe is not a mapping"),
+    (lambda m: m.pop("finished"), "its finished is not true or false"),
+    (lambda m: m.update(phases="S0"), "its phases are not a list"),
+    (lambda m: m["phases"].append({}), "its phase 3 lacks a name or a team"),
+    (lambda m: m["recipe"]["ppo"].update(n_envs=-3), "manifest.json: its recipe: ppo.n_envs must be"),
+])
+def test_a_damaged_manifest_is_refused_naming_it_and_nothing_changes(smoke_run, tmp_path, capsys, damage, message):
+    damaged = tmp_path / "run"
+    shutil.copytree(smoke_run.root, damaged)
+    manifest = json.loads((damaged / "manifest.json").read_text())
+    manifest["finished"] = False  # a run that would resume
+    damage(manifest)
+    (damaged / "manifest.json").write_text(json.dumps(manifest))
+    listing = {p: p.stat().st_mtime_ns for p in damaged.rglob("*")}
+    commands = [["train", "--resume", str(damaged)]]
+    if "its recipe:" not in message:  # a manifest ship cannot read (an unfinished run it refuses anyway)
+        commands.append(["ship", str(damaged), "ams", "--out", str(tmp_path / "x")])
+    for command in commands:
+        assert main(command) == 2
+        assert message in " ".join(capsys.readouterr().err.split())
+    assert {p: p.stat().st_mtime_ns for p in damaged.rglob("*")} == listing and not (tmp_path / "x").exists()
