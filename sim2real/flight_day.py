@@ -111,7 +111,8 @@ class FlightDayConfig:
         self._check_homes()
         for role, name in self.bodies:
             if not isinstance(name, str) or not name:
-                raise ValueError(f"{role}'s body must be the name of its mocap rigid body, got {name!r}")
+                raise ValueError(f"{role}'s body must be the name of its mocap rigid body, got {name!r}"
+                                 + (" (quote it: body: '1')" if isinstance(name, int) else ""))
         names = [self.body(role) for role in self.roles] + ([self.target_body] if self.target_body else [])
         if len(set(names)) != len(names):
             raise ValueError(f"every drone and the target need a mocap body of their own, got {names}")
@@ -596,17 +597,17 @@ class FlightDay:
                     link.land(wait=False)  # it cannot confirm: do not hold the others up waiting for it
                 except (OSError, RuntimeError) as exc:
                     failures[role] = f"silent for {now - received:.1f} s, and its land could not be sent: {exc}"
-        failures.update(self._together("land", only_flying=True))
+        failures.update(self._together("land", only_flying=True, skip=set(failures)))
         failures.update({role: "its landing was not confirmed" for role, link in self.links.items()
                          if link.flying and role not in failures})
         for role, exc in failures.items():
             log.error("%s did not confirm its landing (%s): land it by hand", role, exc)
         return not failures
 
-    def _together(self, command: str, only_flying: bool = False) -> dict:
-        """``takeoff`` or ``land`` on every drone at once (each waits for its own "ok"), signals held until all
-        have answered; {role: error} of those that failed. A failed takeoff raises the first error, after the
-        others have answered."""
+    def _together(self, command: str, only_flying: bool = False, skip=frozenset()) -> dict:
+        """``takeoff`` or ``land`` on every drone at once but those of ``skip`` (each waits for its own "ok"),
+        signals held until all have answered; {role: error} of those that failed. A failed takeoff raises the
+        first error, after the others have answered."""
         failures = {}
 
         def one(role, link):
@@ -616,7 +617,7 @@ class FlightDay:
                 failures[role] = exc
 
         threads = [threading.Thread(target=one, args=item, daemon=True) for item in self.links.items()
-                   if not only_flying or item[1].flying]
+                   if (not only_flying or item[1].flying) and item[0] not in skip]
         with self._signals_held():
             for thread in threads:
                 thread.start()

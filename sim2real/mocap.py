@@ -202,7 +202,7 @@ class _StreamSource:
                 if self._jumps < RESYNC_FRAMES:
                     self.errors += 1
                     continue
-                self.offset = float("inf")
+                self.offset = gap  # taken anew (never inf meanwhile: frame() may read it at any moment)
                 self._frames.restart()
             self._jumps = 0
             self.offset = min(self.offset, gap)

@@ -366,9 +366,27 @@ def load_recipe(spec) -> Recipe:
     path = recipe_path(spec)
     data = _merged(path, seen=())
     try:
-        return from_dict(data, source=str(path))
+        recipe = from_dict(data, source=str(path))
+        _check_new(recipe)
     except ValueError as exc:
         raise ValueError(f"recipe {path}: {exc}") from None
+    return recipe
+
+
+def _check_new(recipe: Recipe) -> None:
+    """What a recipe read to start a run must also meet (a run's manifest, read to resume it elsewhere or later,
+    need not): a name that can name its folder, and the policy files it names present, here and now."""
+    from pb_pursuit.policies import FILE_SUFFIXES
+
+    if not _NAME.fullmatch(recipe.name):
+        raise ValueError(f"name must be a word of letters, digits and . _ - = + , (it names the run's folder), "
+                         f"got {excerpt(recipe.name)}")
+    named = [(f"schedule.opponents.{team}", spec) for team, spec in recipe.schedule.opponents] + [
+        (f"schedule.phases[{k}].opponent", phase.get("opponent", "")) for k, phase in enumerate(recipe.schedule.phases)]
+    for at, spec in named:
+        if Path(spec).suffix.lower() in FILE_SUFFIXES and not Path(spec).is_file():
+            raise ValueError(f"{at}: {spec} is not a file (a policy file is read when the phase that flies it "
+                             f"starts)")
 
 
 def _merged(path: Path, seen: tuple) -> dict:
@@ -389,8 +407,8 @@ def _merged(path: Path, seen: tuple) -> dict:
         raise ValueError(f"recipe {path}: 'extends' runs in a circle through {parent_path}")
     base = _merged(parent_path, seen + (path.resolve(),))
     for key, value in data.items():
-        if value is None and isinstance(base.get(key), dict):
-            continue  # a section left empty (its keys commented out) keeps the parent's
+        if value is None and key != "sweep" and isinstance(base.get(key), dict):
+            continue  # a section left empty (its keys commented out) keeps the parent's; sweep: null clears it
         if isinstance(value, dict) and isinstance(base.get(key), dict):
             base[key] = {**base[key], **value}
         else:
@@ -401,9 +419,8 @@ def _merged(path: Path, seen: tuple) -> dict:
 def from_dict(data: dict, source: str = "") -> Recipe:
     """A checked `Recipe` from plain data (a recipe file's mapping, or `Recipe.as_dict`)."""
     check_keys("recipe", data, TOP_KEYS)
-    if not isinstance(data.get("name"), str) or not _NAME.fullmatch(data["name"]):
-        raise ValueError(f"name must be a word of letters, digits and . _ - = + , (it names the run's folder), "
-                         f"got {excerpt(data.get('name'))}")
+    if not isinstance(data.get("name"), str) or not data["name"]:
+        raise ValueError("name must be a non-empty string")
     if not isinstance(data.get("description", ""), str):
         raise ValueError("description must be a string")
     seed = check_count("seed", data.get("seed", 0), maximum=MAX_SEED)
@@ -507,8 +524,6 @@ def _check_policy(at: str, spec, role: str) -> None:
         raise ValueError(f"{at} must be a {role} policy: one of {built_in}, a shipped one "
                          f"({', '.join(SHIPPED_POLICIES)}) or the path of a {' or '.join(FILE_SUFFIXES)} file, got "
                          f"{excerpt(spec)}")
-    if not Path(spec).is_file():
-        raise ValueError(f"{at}: {spec} is not a file (a policy file is read when the phase that flies it starts)")
 
 
 def _check_teachers(recipe: Recipe) -> None:

@@ -46,7 +46,7 @@ def check_outputs(args, outputs: dict | None = None, inputs: tuple = ()) -> None
     """ValueError before any work unless every file the command will write can be written without harm:
     ``--json`` and ``outputs`` ({what: path}) must be paths of files (not empty, not folders, not devices,
     pipes or links), in a folder this process can write (or create), not repeat one another nor be one of the
-    ``inputs`` the command reads; an existing ``--json`` file must hold JSON (a result it replaces)."""
+    ``inputs`` the command reads; an existing ``--json`` file must be empty or hold JSON (a result it replaces)."""
     files = dict(outputs or {})
     if getattr(args, "json", None) is not None:
         files["--json"] = args.json
@@ -98,7 +98,9 @@ def _holds_json(path: Path) -> bool:
     import json
 
     try:
-        json.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+        if text.strip():  # an empty file (one mktemp made) holds nothing to lose
+            json.loads(text)
     except (OSError, ValueError, RecursionError):
         return False
     return True

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvWrapper
 
-from pb_pursuit.common.checks import check_count
+from pb_pursuit.common.checks import MAX_SEED, check_count
 from pb_pursuit.common.processes import worker_context
 from pb_pursuit.envs.pilots import resolve_policy
 from pb_pursuit.envs.pursuit_evasion import PursuitEvasionEnv
@@ -77,7 +77,8 @@ class ChaserVecEnv(VecEnv):
     def seed(self, seed: int | None = None):
         """Seed arena a with ``seed + a`` at the next reset; returns the seed of every entry."""
         if seed is None:
-            seed = int(np.random.SeedSequence().generate_state(1)[0])
+            seed = int(np.random.SeedSequence().generate_state(1)[0]) % (MAX_SEED - self.n_arenas)
+        check_count("seed", seed, maximum=MAX_SEED - self.n_arenas)  # arena a is seeded with seed + a
         self._seeds = [seed + k // self.n_chasers for k in range(self.num_envs)]
         return self._seeds
 
@@ -85,7 +86,7 @@ class ChaserVecEnv(VecEnv):
         arena_seeds = self._seeds[::self.n_chasers]
         for batch, group in zip(self._batches, self._groups):
             batch.send("reset", [arena_seeds[a] for a in group])
-        obs = np.concatenate([batch.receive() for batch in self._batches])
+        obs = np.concatenate(self._replies())
         self._reset_seeds()
         return obs
 
@@ -94,15 +95,34 @@ class ChaserVecEnv(VecEnv):
         if actions.shape != (self.num_envs,) + self.action_space.shape:
             raise ValueError(f"actions must have shape {(self.num_envs,) + self.action_space.shape}, "
                              f"got {actions.shape}")
-        per_arena = actions.reshape(self.n_arenas, self.n_chasers, -1)
+        # checked whole before any arena steps, so that a bad entry leaves every arena where it was
+        if actions.dtype.kind not in "fiu":
+            raise ValueError(f"actions must be numbers, got an array of {actions.dtype}")
+        bad = np.flatnonzero(~np.isfinite(actions).all(axis=1))
+        if bad.size:
+            raise ValueError(f"actions must be finite numbers (clipped to [-1, 1]); NaN or inf in entries "
+                             f"{bad.tolist()}")
+        per_arena = np.clip(actions, -1.0, 1.0).reshape(self.n_arenas, self.n_chasers, -1)
         for batch, group in zip(self._batches, self._groups):
             batch.send("step", per_arena[group])
 
     def step_wait(self):
-        results = [batch.receive() for batch in self._batches]
-        obs, rewards, dones, infos = zip(*results)
+        obs, rewards, dones, infos = zip(*self._replies())
         return (np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones),
                 [info for chunk in infos for info in chunk])
+
+    def _replies(self) -> list:
+        """Every batch's reply to the command sent to all of them, each read before the first error is raised: a
+        reply left unread in its pipe would be taken for the answer to the next command."""
+        replies, error = [], None
+        for batch in self._batches:
+            try:
+                replies.append(batch.receive())
+            except RuntimeError as exc:  # the worker's error, sent back whole
+                error = error or exc
+        if error is not None:
+            raise error
+        return replies
 
     def close(self):
         if getattr(self, "_closed", False):

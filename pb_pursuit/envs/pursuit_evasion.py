@@ -427,17 +427,19 @@ class PursuitEvasionEnv(ParallelEnv):
 
 @numba.njit(cache=True)
 def _clip_and_scale(actions, scale, rows, out):
-    """out[rows[k]] = clip(actions[k], -1, 1) * scale[rows[k]], the other rows 0, in one compiled call; False if
-    any action is NaN or infinite (which clipping would hide)."""
+    """out[rows[k]] = clip(actions[k], -1, 1) * scale[rows[k]], the other rows 0, in one compiled call; False, and
+    ``out`` left as it was, if any action is NaN or infinite (which clipping would hide)."""
+    for k in range(rows.shape[0]):
+        for j in range(actions.shape[1]):
+            if not math.isfinite(actions[k, j]):
+                return False
     out[:] = 0.0
-    finite = True
     for k in range(rows.shape[0]):
         i = rows[k]
         for j in range(actions.shape[1]):
             a = actions[k, j]
-            finite = finite and math.isfinite(a)
             out[i, j] = (-1.0 if a < -1.0 else (1.0 if a > 1.0 else a)) * scale[i, j]
-    return finite
+    return True
 
 
 def _observation_spaces(cfg, widths) -> list:

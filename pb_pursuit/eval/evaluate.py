@@ -48,7 +48,7 @@ def evaluate(runner: str, chasers: str, episodes: int, scenario: str = "paper-te
     here = EpisodeWorker(job)  # builds the game and both pilots here: every mistake is raised before any work
     seeds = [seed + e for e in range(episodes)]
     spread = not (backend == "local" and workers == 1)
-    if spread:
+    if spread and backend == "local":
         _check_picklable(job, here)
     if not spread:
         rows = backends.run_here(here, seeds, progress)
@@ -64,14 +64,14 @@ def evaluate(runner: str, chasers: str, episodes: int, scenario: str = "paper-te
 
 
 def _check_picklable(job, here) -> None:
-    """ValueError (``here`` closed) unless ``job`` can go to worker processes or actors: a scenario given as a
-    lambda or a local function cannot."""
+    """ValueError (``here`` closed) unless ``job`` can go to the pool's worker processes: a scenario given as a
+    lambda or a local function cannot (Ray, which sends it with cloudpickle, can)."""
     import pickle
 
     try:
         pickle.dumps(job)
     except (pickle.PicklingError, AttributeError, TypeError) as exc:
         here.close()
-        raise ValueError(f"with more than one worker the episodes are flown in other processes, and this job "
-                         f"cannot be sent there ({exc}); give the scenario as a module-level function, or use "
-                         f"workers=1") from None
+        raise ValueError(f"with more than one local worker the episodes are flown in other processes, and this "
+                         f"job cannot be sent there ({exc}); give the scenario as a module-level function, or use "
+                         f"workers=1 or the ray backend") from None

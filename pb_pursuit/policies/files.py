@@ -366,8 +366,9 @@ class SB3Policy(FilePolicy):
             kwargs["ortho_init"] = False  # a QR decomposition of every layer
         try:
             self.policy = policy_class(data["observation_space"], data["action_space"], lambda _: 0.0, **kwargs)
-        except (TypeError, ValueError, RuntimeError) as exc:
-            raise ValueError(f"{path}: its policy_kwargs do not build its policy ({str(exc)[:200]})") from None
+        except (TypeError, ValueError, RuntimeError, AssertionError, KeyError) as exc:  # SB3 asserts some of them
+            raise ValueError(f"{path}: its policy_kwargs do not build its policy ({type(exc).__name__}: "
+                             f"{str(exc)[:200]})") from None
         try:
             self.policy.load_state_dict(weights)
         except RuntimeError as exc:

@@ -218,14 +218,26 @@ def _printed_class(path, key: str, value: str):
 
 
 def _net_arch(path, value):
-    """``net_arch`` as SB3 takes it: a list of hidden-layer widths, or a mapping of "pi", "vf" or "qf" to one."""
-    heads = value if isinstance(value, dict) else {"": value}
-    for head, widths in heads.items():
-        if head not in ("", "pi", "vf", "qf") or not isinstance(widths, list) or not all(
-                type(w) is int and 1 <= w <= MAX_WIDTH for w in widths):
-            raise ValueError(f"{path}: its policy_kwargs hold net_arch={str(value)[:80]}; SB3 takes a list of "
-                             f"hidden-layer widths (1 to {MAX_WIDTH}) or a mapping of pi, vf or qf to one")
+    """``net_arch`` as SB3 takes it: a list of hidden-layer widths, a mapping of "pi", "vf" or "qf" to one, or (the
+    form before SB3 1.8, still read) shared widths then one such mapping in a list."""
+    if not _heads(value):
+        raise ValueError(f"{path}: its policy_kwargs hold net_arch={str(value)[:80]}; SB3 takes a list of "
+                         f"hidden-layer widths (1 to {MAX_WIDTH}) or a mapping of pi, vf or qf to one")
     return value
+
+
+def _heads(value) -> list:
+    """The layer widths of each head ``net_arch`` describes, shared layers first ([] when it is malformed)."""
+    def widths(items) -> bool:
+        return isinstance(items, list) and all(type(w) is int and 1 <= w <= MAX_WIDTH for w in items)
+
+    if isinstance(value, dict):
+        return [list(v) for v in value.values()] if value and all(
+            head in ("pi", "vf", "qf") and widths(v) for head, v in value.items()) else []
+    if isinstance(value, list) and value and isinstance(value[-1], dict):  # SB3 < 1.8: [shared..., {pi:, vf:}]
+        shared, heads = value[:-1], _heads(value[-1])
+        return [shared + head for head in heads] if widths(shared) and heads else []
+    return [list(value)] if widths(value) else []
 
 
 def _check_network_size(path, data, weights) -> None:
@@ -235,7 +247,7 @@ def _check_network_size(path, data, weights) -> None:
     arch = data["policy_kwargs"].get("net_arch") or []
     inputs = int(np.prod(data["observation_space"].shape))
     largest = 0
-    for widths in (arch.values() if isinstance(arch, dict) else [arch]):
+    for widths in _heads(arch) if arch else []:
         sizes = [inputs, *widths]
         largest = max(largest, sum((a + 1) * b for a, b in zip(sizes, sizes[1:])))
     held = sum(tensor.numel() for tensor in weights.values())

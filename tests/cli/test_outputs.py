@@ -75,6 +75,14 @@ def test_a_json_path_that_cannot_take_a_result_is_refused_before_the_work(tmp_pa
     assert blocker.read_text() == "keep me" and link.is_symlink() and not (tmp_path / "newdir").exists()
 
 
+def test_an_empty_json_file_takes_the_result(tmp_path):
+    out = tmp_path / "made-by-mktemp"
+    out.write_text("")
+    assert main(["eval", "--runner", "apf", "--chasers", "pid", "--episodes", "1", "--max-steps", "20",
+                 "--json", str(out)]) == 0
+    assert '"success_rate"' in out.read_text()
+
+
 def test_view_refuses_to_write_its_json_over_a_policy_it_flies_by_name(capsys):
     from pb_pursuit.common.assets import shipped_policy_path
 

@@ -165,6 +165,33 @@ def test_a_worker_reports_an_error_and_keeps_serving(make_venv):
     assert obs.shape == (2, 3) and venv.get_attr("_steps") == [1, 1]
 
 
+@pytest.mark.parametrize("n_workers", [1, 2])
+def test_a_refused_step_or_seed_leaves_every_arena_where_it_was_and_the_pipes_in_step(make_venv, n_workers):
+    venv = make_venv(n_arenas=2, n_workers=n_workers, n_chasers=1, seed=0)
+    venv.reset()
+    venv.step(np.zeros((2, 4), dtype=np.float32))
+    for bad, message in ((np.array([[0.0] * 4, [np.nan] * 4]), r"NaN or inf in entries \[1\]"),
+                         (np.zeros((2, 4), dtype=bool), "must be numbers")):
+        with pytest.raises(ValueError, match=message):
+            venv.step(bad)
+    assert venv.get_attr("_steps") == [1, 1]  # neither arena stepped
+    with pytest.raises(ValueError, match="seed must be an integer"):
+        venv.seed(-1)
+    obs, *_ = venv.step(np.full((2, 4), 1e39))  # finite: clipped to full stick, as the game does
+    assert obs.shape == (2, 3) and venv.get_attr("_steps") == [2, 2]
+
+
+def test_replies_are_all_read_before_a_worker_s_error_is_raised(make_venv):
+    venv = make_venv(n_arenas=2, n_workers=2, n_chasers=1, seed=0)
+    venv.reset()
+    venv._batches[0].send("reset", [-1])  # refused in the worker
+    venv._batches[1].send("reset", [7])
+    with pytest.raises(RuntimeError, match="chaser VecEnv worker failed"):
+        venv._replies()
+    obs, *_ = venv.step(np.zeros((2, 4), dtype=np.float32))  # the next reply is the step's, not the reset's
+    assert obs.shape == (2, 3) and venv.get_attr("_steps") == [1, 1]
+
+
 def _connected_clients():
     return sum(pybullet.isConnected(c) for c in range(256))
 

@@ -274,6 +274,7 @@ def test_bad_actions_name_the_agent_and_change_nothing(make_game):
         with pytest.raises(error, match=match):
             env.step(actions)
         assert env.sim.state.t == 0.0 and env.agents == env.possible_agents
+        assert not env.commands.any()  # the commands the last step sent: none, still
     _, rewards, _, _, _ = env.step(dict(good, runner=np.array([5.0, 0, 0, 0])))  # out of range: clipped
     assert env.sim.state.t == pytest.approx(1 / 48) and set(rewards) == set(env.possible_agents)
 

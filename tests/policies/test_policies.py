@@ -275,6 +275,30 @@ def test_zips_of_the_other_sb3_algorithms_load_as_their_own_policy(algorithm, tm
     assert np.abs(pi.act(obs) - expected).max() < 1e-6
 
 
+def test_a_zip_of_the_net_arch_form_before_sb3_1_8_loads_and_one_its_class_rejects_is_refused(tmp_path):
+    import warnings
+
+    from stable_baselines3 import PPO, SAC
+
+    env = gym.make("pb_pursuit/RunnerNav-v0", max_steps=20)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # SB3's deprecation of the form
+        model = PPO("MlpPolicy", env, seed=0, device="cpu", policy_kwargs={"net_arch": [dict(pi=[16], vf=[16])]})
+    model.save(tmp_path / "old.zip")
+    obs = np.array([env.observation_space.sample() for _ in range(8)])
+    expected, _ = model.predict(obs, deterministic=True)
+    assert np.abs(policies.load(tmp_path / "old.zip", role="runner", n_chasers=0).act(obs) - expected).max() < 1e-6
+    SAC("MlpPolicy", env, seed=0, device="cpu", policy_kwargs={"net_arch": [16]}).save(tmp_path / "sac.zip")
+    env.close()
+
+    def actor_only(data):  # SAC asserts its net_arch mapping has a qf head
+        data["policy_kwargs"]["net_arch"] = {"pi": [16]}
+
+    with pytest.raises(ValueError, match="its policy_kwargs do not build its policy .AssertionError"):
+        policies.load(_rewritten_zip(tmp_path / "sac.zip", tmp_path / "bad.zip", actor_only), role="runner",
+                      n_chasers=0)
+
+
 def test_zip_space_mismatch_raises(trained):
     with pytest.raises(ValueError, match="obs_dim 3 does not match a runner with 2 chaser"):
         policies.load(trained["zip"], role="runner", n_chasers=2)

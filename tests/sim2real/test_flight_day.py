@@ -385,6 +385,7 @@ class _LandingLink:
         return (0, 0, 0, 0)
 
     def land(self, wait=True):
+        self.asked = getattr(self, "asked", []) + [wait]
         if self.land_fails:
             raise OSError(101, "Network is unreachable")
         self.lands += 1
@@ -402,6 +403,8 @@ def test_a_landing_is_confirmed_only_when_no_drone_still_flies(config_file, capl
     assert day._land_all() is False
     assert all(day.links[role].lands == 1 and not day.links[role].flying for role in ("chaser_0", "chaser_1"))
     assert "runner did not confirm its landing" in caplog.text
+    if runner.get("silent"):  # asked once, unconfirmed: never again with a wait that would hold the others up
+        assert day.links["runner"].asked == [False]
 
 
 def test_a_signal_while_the_flight_day_closes_is_held_until_everything_is_closed(config_file, monkeypatch):

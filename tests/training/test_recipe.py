@@ -113,9 +113,11 @@ def test_extends_merges_sections_and_refuses_a_circle(tmp_path):
         load_recipe(tmp_path / "c.yaml")
 
 
-def test_a_section_left_empty_keeps_the_parent_s_settings(tmp_path):
+def test_a_section_left_empty_keeps_the_parent_s_settings_and_sweep_null_clears_the_sweep(tmp_path):
     write(tmp_path, "extends: smoke\nname: child\nppo:\n  # n_envs: 8\n", "child.yaml")
     assert load_recipe(tmp_path / "child.yaml").ppo == load_recipe("smoke").ppo
+    write(tmp_path, "extends: sweep_speed\nname: one\nsweep: null\n", "one.yaml")
+    assert load_recipe("sweep_speed").sweep and not load_recipe(tmp_path / "one.yaml").sweep
 
 
 def test_a_recipe_is_a_yaml_file_or_a_shipped_name():
@@ -157,6 +159,8 @@ def test_an_opponent_is_checked_against_the_policies_its_role_can_fly(tmp_path):
         load_recipe(write(tmp_path, "name: x\nschedule: {opponents: {1: pid}}\n"))
     with pytest.raises(ValueError, match="schedule.opponents.runner: runs/x/runner.onnx is not a file"):
         load_recipe(write(tmp_path, "name: x\nschedule: {opponents: {runner: runs/x/runner.onnx}}\n"))
+    # a run's manifest is read elsewhere and later (a resume on another machine): its files are not looked for
+    assert from_dict({"name": "x y", "schedule": {"opponents": {"runner": "runs/x/runner.onnx"}}}).name == "x y"
     exported = tmp_path / "runner.onnx"
     exported.write_bytes(b"")  # read when the phase that flies it starts
     recipe = load_recipe(write(tmp_path, f"name: x\nschedule: {{opponents: {{chaser: ams, runner: {exported}}},"
