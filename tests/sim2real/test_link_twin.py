@@ -498,17 +498,19 @@ def _client():
 def test_the_twin_takes_sticks_only_while_a_drone_flies_and_counts_unknown_words_as_one(state_port):
     with TelloTwin(n_drones=1, state_port=state_port) as twin, _client() as client:
         assert _ask(client, twin, 0, "command") == "ok"
-        for _ in range(200):  # on the floor: a Tello ignores them, and they must not fly at takeoff
+        for _ in range(100):  # on the floor: a Tello ignores them, and they must not fly at takeoff
             client.sendto(b"rc 100 100 100 100", (twin.addresses[0], twin.cmd_port))
-        for k in range(50):
+            time.sleep(0.001)  # a burst could overflow the socket's buffer, which would drop some
+        for k in range(30):
             client.sendto(f"junk{k} 1 2".encode(), (twin.addresses[0], twin.cmd_port))
-        assert wait_for(lambda: twin.drones[0].commands["other"] == 50)
+            time.sleep(0.001)
+        assert wait_for(lambda: twin.drones[0].commands["other"] == 30)
         client.settimeout(1.0)
-        assert [client.recvfrom(1024)[0] for _ in range(50)] == [b"error"] * 50  # each junk word's answer
+        assert [client.recvfrom(1024)[0] for _ in range(30)] == [b"error"] * 30  # each junk word's answer
         client.settimeout(0.2)
         with pytest.raises(TimeoutError):
             client.recvfrom(1024)  # nothing else: rc is never answered
-        assert len(twin.drones[0].sticks) == 0 and twin.drones[0].commands["rc"] == 200
+        assert len(twin.drones[0].sticks) == 0 and twin.drones[0].commands["rc"] == 100
         assert _ask(client, twin, 0, "takeoff") == "ok"
         time.sleep(0.5)
         assert np.linalg.norm(twin.sim.state.vel[0]) < 0.3 and twin.drones[0].current == (0, 0, 0, 0)
