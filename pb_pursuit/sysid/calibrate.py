@@ -21,13 +21,16 @@ from pb_pursuit.core.arena import ArenaConfig
 from pb_pursuit.core.calibration import AXES, GROUP_PARAMS, GROUPS, Calibration
 from pb_pursuit.core.params import TelloParams
 from pb_pursuit.core.simulator import Simulator
-from pb_pursuit.sysid.fit import MIN_EXCITATION, fit_fopdt, fit_log
+from pb_pursuit.sysid.fit import MAX_DEAD_TIME, MIN_EXCITATION, TAU_RANGE, fit_fopdt, fit_log
 from pb_pursuit.sysid.flight_log import FlightLog, make_log
 from pb_pursuit.sysid.measure import measure_response, yaw_of
 
 log = logging.getLogger(__name__)
 
-POOR_FIT = 0.8  # R2 below which calibrate warns that the axis is not first-order-plus-dead-time (below 0: refused)
+POOR_FIT = 0.8  # R2 below which calibrate warns that the axis is not first-order-plus-dead-time
+MIN_FIT = 0.5  # R2 below which it refuses: the model explains less than half of the response, no calibration
+GAIN_RANGE = (0.2, 5.0)  # a Tello reaches 0.2 to 5 times its command; outside, the log's units are wrong
+MAX_REPLAY_MISS = 0.25  # a simulator replay still this far from the log's fit: no parameters reproduce it
 REPLAY_TOLERANCE = 0.01  # replay vs log mismatch of gain and tau that ends the loop: below what mocap noise leaves
 REPLAY_ITERATIONS = 5
 REPLAY_HZ = 240  # the replay changes commands at every physics substep, so their timing is kept to 4 ms
@@ -52,12 +55,13 @@ def calibrate(flight: FlightLog, drone: str | None = None, urdf: str | Path | No
         progress()
     groups = {g: [a for a in axes if a in fits] for g, axes in GROUPS.items()}
     groups = {g: axes for g, axes in groups.items() if axes}
-    unrelated = {name: fit.r2 for name, fit in fits.items() if fit.r2 < 0.0}
+    unrelated = {name: fit.r2 for name, fit in fits.items() if fit.r2 < MIN_FIT}
     if unrelated:
         raise ValueError(f"the logged motion does not follow the logged commands on {sorted(unrelated)} (the model "
-                         f"fits worse than a constant: R2 {', '.join(f'{r2:.3g}' for r2 in unrelated.values())}); "
-                         f"check that the log's poses are this drone's (its mocap body, the drone column), in the "
-                         f"world frame with Z up, and its commands in the body frame")
+                         f"explains R2 {', '.join(f'{r2:.3g}' for r2 in unrelated.values())} of the response, less "
+                         f"than {MIN_FIT}); check that the log's poses are this drone's (its mocap body, the drone "
+                         f"column), in the world frame with Z up, and its commands in the body frame")
+    _check_plausible(fits)
     for name, fit in fits.items():
         if fit.r2 < POOR_FIT:
             log.warning("axis %s: the first-order-plus-dead-time model explains only R2 = %.2f of the response",
@@ -65,7 +69,12 @@ def calibrate(flight: FlightLog, drone: str | None = None, urdf: str | Path | No
     target = {g: _group_mean(fits, axes) for g, axes in groups.items()}
     params = _replaced(base, {name: value for g in groups for name, value in zip(GROUP_PARAMS[g], target[g])})
     yaw0 = float(yaw_of(flight.quat[:1])[0])
-    params, replay, replay_fits = _replay_until_matched(params, response, groups, target, yaw0, smoothing_s, progress)
+    params, replay, replay_fits, miss = _replay_until_matched(params, response, groups, target, yaw0, smoothing_s,
+                                                              progress)
+    if miss > MAX_REPLAY_MISS:
+        raise ValueError(f"the simulator cannot reproduce the log: after {REPLAY_ITERATIONS} replays its fit still "
+                         f"misses the log's by {100 * miss:.0f}% (more than {100 * MAX_REPLAY_MISS:.0f}%); nothing "
+                         f"was written")
     lag = {a: replay_fits[a].dead_time for a in fits}
     dead_time = _dead_times(fits, lag, response.dt)
     replay_signal = np.column_stack([replay.measured[:, AXES.index(a)] if a in fits
@@ -81,7 +90,8 @@ def calibrate(flight: FlightLog, drone: str | None = None, urdf: str | Path | No
 def _replay_until_matched(params, response, groups, target, yaw0, smoothing_s, progress):
     """Fly the log's commands with ``params``, fit the replay like the log, and correct the groups' gains and
     time constants (a secant step each) until the replay's fit is within REPLAY_TOLERANCE of ``target``, for at
-    most REPLAY_ITERATIONS replays; the last parameters, the replay's measured response and its fits."""
+    most REPLAY_ITERATIONS replays; the last parameters, the replay's measured response, its fits and how far
+    they still miss (the largest relative difference)."""
     axes_fitted = [a for axes in groups.values() for a in axes]
     history = {}  # parameter name -> (value, replay's fitted value) of the previous replay, for the secant step
     for iteration in range(REPLAY_ITERATIONS):
@@ -99,12 +109,30 @@ def _replay_until_matched(params, response, groups, target, yaw0, smoothing_s, p
         log.debug("replay %d: %s misses the log's fit by %.2f%%", iteration + 1,
                   {name: round(value, 4) for name, (value, _) in history.items()}, 100 * mismatch)
         if mismatch < REPLAY_TOLERANCE:
-            return params, replay, replay_fits
+            return params, replay, replay_fits, mismatch
         if iteration < REPLAY_ITERATIONS - 1:
             params = _replaced(params, changes)
     log.warning("the simulator replay still misses the log's fit by %.1f%% after %d replays", 100 * mismatch,
                 REPLAY_ITERATIONS)
-    return params, replay, replay_fits
+    return params, replay, replay_fits, mismatch
+
+
+def _check_plausible(fits) -> None:
+    """ValueError unless every axis' fit is one a Tello could have: a gain in GAIN_RANGE (else a unit is wrong:
+    positions in mm, commands in mm/s) and a time constant and dead time inside the searched ranges, not on
+    their edge (where the search stopped, not where the response is)."""
+    for name, fit in fits.items():
+        if not GAIN_RANGE[0] <= fit.gain <= GAIN_RANGE[1]:
+            raise ValueError(f"axis {name}: the drone moved {fit.gain:.3g} times its command, outside the "
+                             f"{GAIN_RANGE[0]} to {GAIN_RANGE[1]} a Tello reaches; check the log's units: positions "
+                             f"in metres, commands in m/s and rad/s")
+        edge = ((fit.tau <= TAU_RANGE[0] * 1.01 or fit.tau >= TAU_RANGE[1] * 0.99) and "time constant") or (
+            fit.dead_time >= MAX_DEAD_TIME * 0.99 and "dead time")
+        if edge:
+            raise ValueError(f"axis {name}: its {edge} (tau {fit.tau:.3g} s, dead time {fit.dead_time:.3g} s) lies "
+                             f"on the edge of the search (tau {TAU_RANGE[0]} to {TAU_RANGE[1]} s, dead time up to "
+                             f"{MAX_DEAD_TIME} s): the log's times are likely not in seconds, or the drone did not "
+                             f"answer its commands")
 
 
 def _dead_times(fits, lag, dt) -> dict:

@@ -12,6 +12,7 @@ from pb_pursuit.sysid.flight_log import FlightLog
 log = logging.getLogger(__name__)
 
 MIN_DURATION = 3.0  # s of log the fit needs at least
+MAX_TICK_S = 0.25  # s between a log's rows (its median): a flight log comes at 4 Hz or more
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -45,8 +46,14 @@ def measure_response(flight: FlightLog, dt: float | None = None, smoothing_s: fl
     duration = float(flight.t[-1] - flight.t[0])
     if not (np.isfinite(smoothing_s) and smoothing_s > 0):
         raise ValueError(f"smoothing_s must be > 0 [s], got {smoothing_s!r}")
+    if not 0 < dt <= MAX_TICK_S:
+        raise ValueError(f"the log's ticks are {dt:.3g} s apart; a flight log is timed in seconds, at "
+                         f"{1 / MAX_TICK_S:.0f} Hz or more (times in milliseconds would look like this)")
     if duration < MIN_DURATION:
         raise ValueError(f"the flight log spans {duration:.2f} s; the fit needs at least {MIN_DURATION} s")
+    if smoothing_s > duration / 4:
+        raise ValueError(f"smoothing_s ({smoothing_s} s) must be at most a quarter of the log ({duration:.2f} s): "
+                         f"the velocities are slopes over that long")
     gaps = np.diff(flight.t)
     if gaps.max() > 5 * dt:
         log.warning("the log has a gap of %.3f s (ticks are %.3f s); commands are held and poses interpolated "

@@ -422,3 +422,29 @@ def test_a_drone_reset_in_motion_keeps_flying_its_command(make_sim):
         sim.step([[0.6, 0.0, 0.0, 0.0]])
         speeds.append(sim.state.vel[0, 0])
     assert np.max(np.abs(np.array(speeds) - 0.6)) < 0.03  # no braking towards a reference started at rest
+
+
+@pytest.fixture(scope="module")
+def forward_log(tello):
+    return fly_log(tello, delay_s=0.05, axes=(0,), seconds_per_axis=6.0)
+
+
+@pytest.mark.parametrize("change, options, message", [
+    (lambda f: dict(pos=f.pos * 1000), [], "axis forward: the drone moved .* times its command, outside the 0.2 to "
+                                            "5.0 a Tello reaches; check the log's units: positions in metres"),
+    (lambda f: dict(cmd=f.cmd * 1000), [], "times its command, outside the 0.2 to 5.0"),
+    (lambda f: dict(t=f.t * 1000), [], "ticks are .* s apart; a flight log is timed in seconds"),
+    (lambda f: dict(pos=np.tile(f.pos[:1], (len(f.t), 1)) + np.random.default_rng(0).normal(0, 0.003, f.pos.shape)),
+     [], "does not follow the logged commands on \\['forward'\\]"),
+    (lambda f: {}, ["--smoothing", "1000"], "smoothing_s \\(1000.0 s\\) must be at most a quarter of the log"),
+])
+def test_a_log_in_the_wrong_units_or_that_no_tello_could_fly_is_refused_and_nothing_written(forward_log, tmp_path,
+                                                                                          capsys, change, options,
+                                                                                          message):
+    fields = dict(t=forward_log.t, rc=forward_log.rc, cmd=forward_log.cmd, pos=forward_log.pos, quat=forward_log.quat)
+    fields.update(change(forward_log))
+    path = tmp_path / "flight.csv"
+    flight_log.write_log(path, flight_log.make_log(**fields))
+    assert main(["calibrate", str(path), "--out", str(tmp_path / "cal"), *options]) == 2
+    assert re.search(message, " ".join(capsys.readouterr().err.split()))
+    assert not (tmp_path / "cal").exists()
