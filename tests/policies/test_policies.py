@@ -284,10 +284,11 @@ def test_a_zip_of_the_net_arch_form_before_sb3_1_8_loads_and_one_its_class_rejec
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # SB3's deprecation of the form
         model = PPO("MlpPolicy", env, seed=0, device="cpu", policy_kwargs={"net_arch": [dict(pi=[16], vf=[16])]})
-    model.save(tmp_path / "old.zip")
+        model.save(tmp_path / "old.zip")
+        loaded = policies.load(tmp_path / "old.zip", role="runner", n_chasers=0)  # SB3 warns again when it builds
     obs = np.array([env.observation_space.sample() for _ in range(8)])
     expected, _ = model.predict(obs, deterministic=True)
-    assert np.abs(policies.load(tmp_path / "old.zip", role="runner", n_chasers=0).act(obs) - expected).max() < 1e-6
+    assert np.abs(loaded.act(obs) - expected).max() < 1e-6
     SAC("MlpPolicy", env, seed=0, device="cpu", policy_kwargs={"net_arch": [16]}).save(tmp_path / "sac.zip")
     env.close()
 
