@@ -247,29 +247,24 @@ class TelloTwin:
                 drone.client = address
             elif command == "takeoff":
                 if drone.mode == "stopped":
-                    if np.linalg.norm(self.sim.state.vel[self.drones.index(drone)]) > STILL_SPEED:
+                    k = self.drones.index(drone)
+                    if np.linalg.norm(self.sim.state.vel[k]) > STILL_SPEED:
                         self._reply(drone, address, "error")  # still falling after its emergency
                         return
                     drone.mode = "landed"
-                    self.sim.arm_motors(np.arange(self.n) == self.drones.index(drone))
+                    self.sim.arm_motors(np.arange(self.n) == k)
                 if drone.mode == "landed":
                     self._right_tipped()
                 if drone.mode in ("landed", "landing", "taking_off"):
                     if drone.mode != "taking_off":
                         drone.climbing = 0.0
-                    drone.mode = "taking_off"
-                    drone.sticks.clear()
-                    drone.current = (0, 0, 0, 0)
-                    self._wait_for(drone, address)
+                    self._begin(drone, "taking_off", address)
                     return  # "ok" once at the takeoff height
             elif command == "land":
                 if drone.mode in ("flying", "taking_off", "landing"):
                     if drone.mode != "landing":
                         drone.not_sinking = 0.0
-                    drone.mode = "landing"
-                    drone.sticks.clear()
-                    drone.current = (0, 0, 0, 0)
-                    self._wait_for(drone, address)
+                    self._begin(drone, "landing", address)
                     return  # "ok" once on the floor
             elif command == "emergency":
                 drone.mode, drone.current, drone.pending = "stopped", (0, 0, 0, 0), None
@@ -285,6 +280,14 @@ class TelloTwin:
                 self._reply(drone, address, "error")
                 return
         self._reply(drone, address, "ok")
+
+    def _begin(self, drone: _Drone, mode: str, address) -> None:
+        """A takeoff or landing (``mode``) under way for ``address``: the drone's sticks dropped, the answer due
+        when it is done."""
+        drone.mode = mode
+        drone.sticks.clear()
+        drone.current = (0, 0, 0, 0)
+        self._wait_for(drone, address)
 
     def _wait_for(self, drone: _Drone, address) -> None:
         """``address`` now waits for the takeoff's or landing's answer. Another client that was waiting (for a
