@@ -47,31 +47,28 @@ def evaluate(runner: str, chasers: str, episodes: int, scenario: str = "paper-te
                   game=tuple(sorted(settings.items())))
     here = EpisodeWorker(job)  # builds the game and both pilots here: every mistake is raised before any work
     seeds = [seed + e for e in range(episodes)]
-    spread = not (backend == "local" and workers == 1)
-    if spread and backend == "local":
-        _check_picklable(job, here)
-    if not spread:
+    if backend == "local" and workers == 1:
         rows = backends.run_here(here, seeds, progress)
     else:
         here.close()
         if backend == "ray":
             rows = backends.run_ray(job, seeds, workers, ray_address, progress)
         else:
+            _check_picklable(job)
             rows = backends.run_pool(job, seeds, min(workers, episodes), progress)
     scenario_name = resolve_scenario(scenario).name
     return {"runner": runner, "chasers": chasers, "n_chasers": n_chasers, "scenario": scenario_name, "angle": angle,
             "dynamics": dynamics, "runner_speed": runner_speed, "seed": seed, "game": dict(game), **summarise(rows)}
 
 
-def _check_picklable(job, here) -> None:
-    """ValueError (``here`` closed) unless ``job`` can go to the pool's worker processes: a scenario given as a
-    lambda or a local function cannot (Ray, which sends it with cloudpickle, can)."""
+def _check_picklable(job) -> None:
+    """ValueError unless ``job`` can go to the pool's worker processes: a scenario given as a lambda or a local
+    function cannot (Ray, which sends it with cloudpickle, can)."""
     import pickle
 
     try:
         pickle.dumps(job)
     except (pickle.PicklingError, AttributeError, TypeError) as exc:
-        here.close()
         raise ValueError(f"with more than one local worker the episodes are flown in other processes, and this "
                          f"job cannot be sent there ({exc}); give the scenario as a module-level function, or use "
                          f"workers=1 or the ray backend") from None

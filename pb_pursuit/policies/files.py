@@ -147,6 +147,7 @@ def export_sb3(model, path, role: str, n_chasers: int, frame: str, velocities: b
 
 
 CONTRACT_ENTRY = "pb_pursuit_contract.json"  # inside an SB3 zip saved by `save_sb3`
+CONTRACT_LIMIT = 2**20  # bytes the contract may unpack to: it is a few hundred
 
 
 def save_sb3(model, path, role: str, n_chasers: int, frame: str, velocities: bool = False, history: int = 1,
@@ -178,7 +179,7 @@ def read_sb3_contract(path) -> dict | None:
     """The contract `save_sb3` stored in the zip at ``path``, or None for a plain SB3 zip."""
     from pb_pursuit.policies.sb3_zip import parse_json, read_entries
 
-    raw = read_entries(path, (CONTRACT_ENTRY,))[CONTRACT_ENTRY]
+    raw = read_entries(path, {CONTRACT_ENTRY: CONTRACT_LIMIT})[CONTRACT_ENTRY]
     if raw is None:
         return None
     data = parse_json(path, CONTRACT_ENTRY, raw)

@@ -40,7 +40,7 @@ UNUSED_FOR_ACTING = ("optimizer_class", "optimizer_kwargs")  # the optimiser is 
 CLASS_KWARGS = ("activation_fn", "features_extractor_class", "optimizer_class")  # stored as printed classes
 # Unpacked bytes an entry may hold: SB3's description of a model is tens of kilobytes, the paper network's
 # weights about 2 MB; a larger declared size is refused before anything is unpacked
-ENTRY_LIMITS = {"data": 16 * 2**20, "policy.pth": 512 * 2**20, "pb_pursuit_contract.json": 2**20}
+ENTRY_LIMITS = {"data": 16 * 2**20, "policy.pth": 512 * 2**20}
 MAX_WIDTH = 65536  # units in one hidden layer of net_arch
 # Raised by zipfile for a damaged or unsupported archive: a bad CRC or header, an unknown compression method,
 # an encrypted entry, a corrupt deflate stream, a truncated one
@@ -55,7 +55,7 @@ def read_sb3_zip(path) -> tuple[dict, dict]:
     ``policy.pth`` state dict. ValueError naming the file and what it lacks or needs."""
     import torch
 
-    entries = read_entries(path, ("data", "policy.pth"))
+    entries = read_entries(path, ENTRY_LIMITS)
     if entries["data"] is None or entries["policy.pth"] is None:
         raise ValueError(f"{path} is not a stable-baselines3 model (no policy class or weights in the zip)")
     stored = parse_json(path, "stable-baselines3 data", entries["data"])
@@ -77,22 +77,22 @@ def read_sb3_zip(path) -> tuple[dict, dict]:
     return data, weights
 
 
-def read_entries(path, names) -> dict:
-    """{name: bytes, or None where the zip at ``path`` has no such entry}, each refused above its
-    `ENTRY_LIMITS` before it is unpacked; ValueError naming the file for anything but a readable zip (a missing
-    file stays FileNotFoundError)."""
+def read_entries(path, limits: dict) -> dict:
+    """{name: bytes, or None where the zip at ``path`` has no such entry} for each name of ``limits``, each
+    refused above its limit [bytes unpacked] before it is unpacked; ValueError naming the file for anything but a
+    readable zip (a missing file stays FileNotFoundError)."""
     try:
         with zipfile.ZipFile(path) as archive:
             entries = {}
-            for name in names:
+            for name, limit in limits.items():
                 try:
                     size = archive.getinfo(name).file_size
                 except KeyError:
                     entries[name] = None
                     continue
-                if size > ENTRY_LIMITS[name]:
+                if size > limit:
                     raise ValueError(f"{path}: its {name} entry unpacks to {size} bytes, more than the "
-                                     f"{ENTRY_LIMITS[name]} a policy file's {name} may hold")
+                                     f"{limit} a policy file's {name} may hold")
                 entries[name] = archive.read(name)
             return entries
     except zipfile.BadZipFile:
