@@ -242,11 +242,16 @@ class Simulator:
     def step(self, vel_cmd) -> None:
         """Fly one control step with velocity commands (n, 4): body (yaw-frame, FLU) vx, vy, vz [m/s] and yaw
         rate [rad/s], tracked by each drone's onboard controller (clipped at its vmax / yaw_rate_max)."""
-        cmd = check_array("vel_cmd", vel_cmd, (self.n_drones, 4))
+        self.step_prechecked(check_array("vel_cmd", vel_cmd, (self.n_drones, 4)))
+
+    def step_prechecked(self, vel_cmd: np.ndarray) -> None:
+        """`step` for a caller that has made ``vel_cmd`` a finite float64 (n, 4) array itself, as the game env
+        does when it clips and scales the actions: it flies without the second check. Anything else must go
+        through `step`."""
         if self._link is None:
-            self._cmd[:] = cmd
+            self._cmd[:] = vel_cmd
         else:
-            self._link.send(cmd, self._substep_count)
+            self._link.send(vel_cmd, self._substep_count)
         self._advance(self._flags | kernel.CONTROLLER)
 
     def step_rpm(self, rpm) -> None:

@@ -135,9 +135,12 @@ class PursuitEvasionEnv(ParallelEnv):
     """See the module docstring for the MDP.
 
     A step costs the Simulator's step plus a fixed handful of numpy calls whatever the number of agents: the
-    actions are stacked into one command array, one `game.ObservationLayout` call advances the history by every
-    drone's new frame and gathers the agents' observations out of it, rewards and outcome come from
-    `game.Referee.judge`.
+    actions are stacked into one command array (clipped and scaled in one compiled call, so the Simulator need
+    not check it again), and after a step in which nothing happened (nothing touched, or only chasers that
+    crashed earlier) one `game.QuietStep` call judges it, advances the history by every drone's new frame and
+    gathers the agents' observations out of it. Other steps, and every step of an env that repeats actions or
+    perturbs its observations, go through `game.Referee.judge` and `game.ObservationLayout` one by one, with
+    the same results.
     """
 
     metadata = {"name": "pursuit_evasion_v0", "render_modes": list(RENDER_MODES), "render_fps": 48,
@@ -180,6 +183,9 @@ class PursuitEvasionEnv(ParallelEnv):
                                    for agent in self.possible_agents}
             self._history = game.FrameHistory(cfg.n_drones, cfg.history, self._layout.width)
             self._gather, self._obs_slice = self._observation_gather(widths)
+            self._obs_slices = tuple(self._obs_slice.items())  # every agent's, in order, when all are in the game
+            self._referee = game.Referee(cfg)
+            self._quiet_step = game.QuietStep(self._layout, self._referee, self._history, self._gather)
         except Exception:
             self.sim.close()
             raise
@@ -188,7 +194,9 @@ class PursuitEvasionEnv(ParallelEnv):
         self._cmd = np.zeros((cfg.n_drones, 4))
         self._live_rows = np.arange(cfg.n_drones)  # the drones of `agents`, for the commands
         self._cmd_actions = self._cmd[:, :cfg.action_dim]  # the yaw-rate column stays 0 with action_dim=3
-        self._referee = game.Referee(cfg)
+        self._action_shape = (cfg.action_dim,)
+        self._last_quiet_step = 0  # the last step of this episode that may go through `_quiet_step`
+        self._reports_params = False  # whether this episode's infos hold the drawn parameters
         self._np_random = np.random.default_rng()
         self._wall_start = None
         self._state = None  # `state`, built when first asked for after each reset or step
@@ -225,7 +233,7 @@ class PursuitEvasionEnv(ParallelEnv):
         old = self._next_perturbations or self.perturbations
         new = Perturbations(old.randomization if randomization is _KEEP else randomization,
                             old.latency if latency is _KEEP else latency, old.nominal, old.pyb_hz, old.ctrl_hz)
-        new.rng = old.rng
+        new.continue_stream(old)
         self._next_perturbations = new
 
     def observation_space(self, agent):
@@ -259,6 +267,9 @@ class PursuitEvasionEnv(ParallelEnv):
         self._wall_start = None
         self._state = None
         self.perturbations.started(self.sim)
+        one_step_true_view = self._action_repeat == 1 and not self.perturbations.corrupts_observations
+        self._last_quiet_step = self._referee.last_quiet_step if one_step_true_view else 0
+        self._reports_params = bool(self.perturbations.randomization.laws)
         pos = self.sim.positions
         self._history.start(self._frames())
         return self._observations(self.agents, self._gathered()), self._infos(pos, self.agents)
@@ -270,7 +281,14 @@ class PursuitEvasionEnv(ParallelEnv):
             raise RuntimeError("step() needs a running episode: call reset() first" if self._steps is None else
                                "the episode has ended (every agent is done): call reset() before stepping again")
         self._command(actions, live)
-        total, result, crashed, pos = self._fly()
+        if self._steps < self._last_quiet_step:  # the step to fly may be quiet
+            self._fly_control_step()
+            contacts = self.sim.contacts
+            if not contacts or self._referee.no_event(contacts):
+                return self._quiet(live)
+            total, result, crashed, pos = self._judge_control_step()
+        else:
+            total, result, crashed, pos = self._fly()
         all_rewards = total.tolist()
         rewards = (dict(zip(live, all_rewards)) if len(live) == self.config.n_drones
                    else {a: all_rewards[self._row[a]] for a in live})
@@ -299,25 +317,52 @@ class PursuitEvasionEnv(ParallelEnv):
     def _fly(self):
         """Fly the commands for ``action_repeat`` control steps, or until the episode ends; the summed rewards
         (n,), the last step's `game.StepResult`, the chasers that crashed and the new positions."""
-        sim, referee, perturbations = self.sim, self._referee, self.perturbations
         total, crashed = None, []
         for _ in range(self._action_repeat):
-            sim.step(self._cmd)  # finite and in range: `_command` checked the actions
-            self._steps += 1
-            self._state = None
-            if perturbations.gusty:
-                perturbations.advance_gusts(sim)
-            if perturbations.keeps_history:
-                perturbations.after_step(self.sim_state)
-            pos = sim.positions
-            result = referee.judge(sim.contacts, pos, self._steps)
-            total = result.rewards if total is None else total + result.rewards
-            if result.crashed:
-                crashed.extend(result.crashed)
-                sim.cut_motors(~referee.active)
+            self._fly_control_step()
+            rewards, result, step_crashed, pos = self._judge_control_step()
+            total = rewards if total is None else total + rewards
+            crashed.extend(step_crashed)
             if result.outcome is not None:
                 break
         return total, result, crashed, pos
+
+    def _fly_control_step(self) -> None:
+        """Fly the commands for one control step (finite and in range: `_command` made them)."""
+        perturbations = self.perturbations
+        self.sim.step_prechecked(self._cmd)
+        self._steps += 1
+        self._state = None
+        if perturbations.gusty:
+            perturbations.advance_gusts(self.sim)
+        if perturbations.keeps_history:
+            perturbations.after_step(self.sim_state)
+
+    def _judge_control_step(self):
+        """The referee's verdict on the control step just flown: its rewards (n,), the `game.StepResult`, the
+        chasers that crashed (their motors are cut) and the new positions."""
+        pos = self.sim.positions
+        result = self._referee.judge(self.sim.contacts, pos, self._steps)
+        if result.crashed:
+            self.sim.cut_motors(~self._referee.active)
+        return result.rewards, result, result.crashed, pos
+
+    def _quiet(self, live):
+        """What `step` returns after a quiet control step (nothing touched but drones out of the game, and it
+        was not the last): one `game.QuietStep` call, then the dicts."""
+        entries, pos, all_rewards = self._quiet_step(self.sim.rows, self.target)
+        if len(live) == len(pos):
+            rewards = dict(zip(live, all_rewards.tolist()))
+            observations = {agent: entries[where] for agent, where in self._obs_slices}
+        else:
+            all_rewards = all_rewards.tolist()
+            rewards = {a: all_rewards[self._row[a]] for a in live}
+            observations = self._observations(live, entries)
+        infos = self._infos(pos, live)
+        terminations = dict.fromkeys(live, False)
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, terminations.copy(), infos
 
     def render(self):
         """"rgb_array": the frame (H, W, 3) uint8 through ``camera``; "human": waits until the wall clock has
@@ -358,10 +403,10 @@ class PursuitEvasionEnv(ParallelEnv):
         except KeyError:
             raise ValueError(f"step needs an action for every live agent; missing "
                              f"{[a for a in live if a not in actions]}") from None
-        shape = (self.config.action_dim,)
-        for a, value in zip(live, values):  # each checked on its own: stacked, a boolean would pass for a number
+        shape = self._action_shape
+        for value in values:  # each checked on its own: stacked, a boolean would pass for a number
             if type(value) is not np.ndarray or value.dtype.kind not in "fiu" or value.shape != shape:
-                self._checked_action(a, value)  # names the malformed one
+                self._check_actions(live, values)  # names the malformed one
         stacked = np.array(values, dtype=float)
         finite = _clip_and_scale(stacked, self._scale, self._live_rows, self._cmd_actions)
         if not finite:
@@ -376,6 +421,11 @@ class PursuitEvasionEnv(ParallelEnv):
             raise ValueError(f"step needs an action for every live agent; missing {missing}")
         extra = sorted(str(a) for a in actions if a not in live)
         raise ValueError(f"actions for agents that are not in the game: {extra}; the live agents are {live}")
+
+    def _check_actions(self, live, values) -> None:
+        """ValueError naming the first agent whose action is not ``action_dim`` numbers."""
+        for agent, value in zip(live, values):
+            self._checked_action(agent, value)
 
     def _checked_action(self, agent, action) -> None:
         try:
@@ -415,9 +465,11 @@ class PursuitEvasionEnv(ParallelEnv):
 
     def _infos(self, pos, agents):
         """The infos, holding views of ``pos``, a copy of the simulator's positions made for this step."""
-        rows = pos if len(agents) == len(pos) else (pos[self._row[agent]] for agent in agents)
-        infos = {agent: {"pos": row} for agent, row in zip(agents, rows)}
-        if self.perturbations.randomization.laws:
+        if len(agents) == len(pos):
+            infos = {agent: {"pos": row} for agent, row in zip(agents, pos)}
+        else:
+            infos = {agent: {"pos": pos[self._row[agent]]} for agent in agents}
+        if self._reports_params:
             for agent, info in infos.items():
                 info["params"] = dict(self.perturbations.reported[self._row[agent]])
         if "runner" in infos:

@@ -65,29 +65,34 @@ class Referee:
     """The rules applied to one episode step by step: `start` it at reset, then `judge` every step.
 
     It keeps what the rules remember between steps: which chasers are still in the game (``active``), which
-    were within d_eps of a teammate after the previous step, and the runner's start distance to the target.
+    were apart from every teammate after the previous step (``apart``), what a step pays before any event
+    (``step_rewards``: the step penalty to those still in) and the runner's start distance to the target.
     """
 
     def __init__(self, config: GameConfig):
         self.config = config
         n = config.n_drones
         self.active = np.ones(n, dtype=bool)
-        self._rewards = np.empty(n)  # what a step pays before any event: the step penalty to those still in
-        self._apart = np.ones(n, dtype=bool)  # chasers not within d_eps of a teammate after the last step
+        self.step_rewards = np.empty(n)
+        self.apart = np.ones(n, dtype=bool)
+        # the too-close rule as `_charge_too_close` reads it: d_eps, C2, whether every step near pays
+        self.too_close_rule = np.array([config.d_eps, config.c2, config.too_close == "per_step"], dtype=float)
         self.target = np.zeros(3)
         self.start_distance = 1.0
-        self._too_close = config.n_chasers > 1
+        self.too_close_applies = config.n_chasers > 1  # with one chaser there is no teammate to be near
         self._chasers_per_step = config.chaser_existential == "per_step"
-        self._per_step = config.too_close == "per_step"
         self._by_distance = config.judge == "distance"
+        # the last step that is quiet if nothing touched in it (none when the rule is by distance): it pays
+        # ``step_rewards`` and the too-close charges and changes nothing else
+        self.last_quiet_step = 0 if self._by_distance else config.max_steps - 1
 
     def start(self, runner, target) -> None:
         """A new episode: everyone in, the runner at ``runner`` (3,) and the target at ``target`` (3,) [m]."""
         self.active[:] = True
-        self._rewards[:] = self.config.step_penalty
+        self.step_rewards[:] = self.config.step_penalty
         if not self._chasers_per_step:
-            self._rewards[1:] = 0.0
-        self._apart[:] = True
+            self.step_rewards[1:] = 0.0
+        self.apart[:] = True
         self.target = np.array(target, dtype=float)
         self.start_distance = float(np.linalg.norm(self.target - np.asarray(runner, dtype=float)))
 
@@ -95,21 +100,11 @@ class Referee:
         """Rewards and outcome of step ``step`` (counted from 1), from the simulator's contacts (the list of
         `Simulator.contacts`) and the new positions (n, 3); chasers that crashed leave the game."""
         cfg, active = self.config, self.active
-        rewards = self._rewards.copy()
-        only_contacts_end_it = not self._by_distance and step < cfg.max_steps
+        rewards = self.step_rewards.copy()
+        only_contacts_end_it = step <= self.last_quiet_step
         if not contacts and only_contacts_end_it:  # nothing touched: the common step
             return self._quiet(pos, rewards)
-        runner_hits, hit = set(), set()
-        for a, b in contacts:
-            if a == 0:
-                runner_hits.add(b)
-            else:
-                # contacts hold drone pairs (a, b) with a < b, so b is a surface, the target or a teammate (in
-                # the game or lying where it crashed): every one of them is fatal to a chaser in the game
-                if active[a]:
-                    hit.add(a)
-                if isinstance(b, int) and active[b]:
-                    hit.add(b)
+        runner_hits, hit = self._touched(contacts)
         if not runner_hits and not hit and only_contacts_end_it:  # touches that are no event
             return self._quiet(pos, rewards)
         crashed = tuple(sorted(hit))
@@ -125,9 +120,9 @@ class Referee:
             out = list(crashed)
             active[out] = False
             rewards[out] -= cfg.c2 + self._chaser_crash_cost(remaining, teammates_left=int(active[1:].sum()))
-            self._rewards[out] = 0.0
-        if self._too_close:
-            _charge_too_close(pos, active, self._apart, cfg.d_eps, cfg.c2, self._per_step, rewards)
+            self.step_rewards[out] = 0.0
+        if self.too_close_applies:
+            _charge_too_close(pos, active, self.apart, self.too_close_rule, rewards)
 
         outcome = None
         if captured:
@@ -153,11 +148,34 @@ class Referee:
             rewards[0] += max(progress, -cfg.c2) if charges_remaining else progress
         return StepResult(rewards, outcome, crashed)
 
+    def no_event(self, contacts) -> bool:
+        """Whether ``contacts`` (as for `judge`) touch neither the runner nor a chaser in the game: only drones
+        that crashed earlier, lying where they fell. A step up to ``last_quiet_step`` with such contacts is
+        quiet."""
+        runner_hits, hit = self._touched(contacts)
+        return not runner_hits and not hit
+
+    def _touched(self, contacts):
+        """What touched the runner (a set of drone indices and surface labels), and the chasers in the game
+        that touched anything (a set of drone indices)."""
+        active = self.active
+        runner_hits, hit = set(), set()
+        for a, b in contacts:
+            if a == 0:
+                runner_hits.add(b)
+            else:
+                # contacts hold drone pairs (a, b) with a < b, so b is a surface, the target or a teammate (in
+                # the game or lying where it crashed): every one of them is fatal to a chaser in the game
+                if active[a]:
+                    hit.add(a)
+                if isinstance(b, int) and active[b]:
+                    hit.add(b)
+        return runner_hits, hit
+
     def _quiet(self, pos, rewards) -> StepResult:
         """A step in which nothing happened: the step penalties ``rewards`` and the too-close charges."""
-        if self._too_close:
-            _charge_too_close(pos, self.active, self._apart, self.config.d_eps, self.config.c2, self._per_step,
-                              rewards)
+        if self.too_close_applies:
+            _charge_too_close(pos, self.active, self.apart, self.too_close_rule, rewards)
         return StepResult(rewards, None, ())
 
     def _chaser_crash_cost(self, remaining: int, teammates_left: int) -> float:
@@ -183,9 +201,11 @@ class Referee:
 
 
 @numba.njit(cache=True)
-def _charge_too_close(pos, active, apart, d_eps, c2, per_step, rewards):
-    """Charge c2 to every chaser in the game now within d_eps of a teammate in the game: every such step with
-    ``per_step``, else only when it was apart from all of them after the previous step (``apart``, updated)."""
+def _charge_too_close(pos, active, apart, rule, rewards):
+    """Charge C2 to every chaser in the game now within d_eps of a teammate in the game (``rule``: d_eps, C2,
+    per step): every such step if per step, else only when it was apart from all of them after the previous
+    step (``apart``, updated)."""
+    d_eps, c2, per_step = rule[0], rule[1], rule[2] != 0.0
     n = pos.shape[0]
     for i in range(1, n):
         close = False

@@ -27,7 +27,7 @@ class Perturbations:
         self.nominal = list(nominal_params)
         self.pyb_hz, self.ctrl_hz = pyb_hz, ctrl_hz
         n = len(self.nominal)
-        self.rng = np.random.default_rng()
+        self._seed, self._rng = None, None  # `rng` is made from the last seed when first drawn from
         self.reported = [{} for _ in range(n)]  # per drone: the scalars drawn this episode (info["params"])
         self._noise, self._bias, self._gust_std = np.zeros(n), np.zeros((n, 3)), np.zeros(n)
         self._gust, self.gusty = np.zeros((n, 3)), False
@@ -43,8 +43,21 @@ class Perturbations:
     def action_repeat(self) -> int:
         return self.latency.action_repeat
 
+    @property
+    def rng(self) -> np.random.Generator:
+        """The generator of every draw, made from the last `seed` (fresh entropy before any) when first drawn
+        from: without perturbations nothing is drawn, and making a generator costs more than the rest of a
+        reset."""
+        if self._rng is None:
+            self._rng = np.random.default_rng(self._seed)
+        return self._rng
+
     def seed(self, seed: int) -> None:
-        self.rng = np.random.default_rng([seed, 1])
+        self._seed, self._rng = [seed, 1], None
+
+    def continue_stream(self, other: Perturbations) -> None:
+        """Draw on from where ``other`` has drawn to (for new settings taking over from ``other``)."""
+        self._seed, self._rng = other._seed, other._rng
 
     def begin(self, sim) -> None:
         """A new episode: draw this episode's parameters and latencies and give them to the simulator."""

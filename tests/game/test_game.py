@@ -174,6 +174,49 @@ def test_each_observation_stacks_the_true_frames_of_the_last_steps(make_game):
     env.close()
 
 
+@pytest.mark.parametrize("settings", [dict(n_chasers=2), dict(n_chasers=3, too_close="per_step"),
+                                      dict(n_chasers=0), dict(n_chasers=2, velocities=True, history=3),
+                                      dict(n_chasers=2, chaser_existential="at_capture", max_steps=40),
+                                      dict(n_chasers=2, too_close="per_step", max_steps=60,
+                                           scenario=placed([-2, -2, 2], [2, 2, 1], [[0, 0, 1], [0.6, 0, 1]]))])
+def test_a_quiet_step_in_one_call_returns_what_the_referee_and_the_layout_return(make_game, monkeypatch, settings):
+    """The env's one compiled call for a step in which nothing touched (`game.QuietStep`) against the same
+    episodes judged and observed call by call: the same observations, rewards, ends, infos and commands, bit for
+    bit, and the quiet call made on most steps (so the comparison is not empty)."""
+    quick, slow = make_game(**settings), make_game(**settings)
+    calls = []
+    quiet_call = game.QuietStep.__call__
+    monkeypatch.setattr(game.QuietStep, "__call__", lambda self, *args: calls.append(1) or quiet_call(self, *args))
+    steps = 0
+    for seed in range(3):
+        returned = [quick.reset(seed=seed), slow.reset(seed=seed)]
+        slow._last_quiet_step = 0  # every step of this one through `Referee.judge` and `ObservationLayout`
+        rng = np.random.default_rng(seed)
+        while True:
+            for a, b in zip(*returned):
+                _assert_same(a, b)
+            if not quick.agents:
+                break
+            actions = {agent: rng.uniform(-1.2, 1.2, 4) for agent in quick.agents}
+            returned = [quick.step(actions), slow.step(actions)]
+            np.testing.assert_array_equal(quick.commands, slow.commands)
+            assert quick.agents == slow.agents
+            steps += 1
+    assert len(calls) > 0.9 * steps
+
+
+def _assert_same(a, b):
+    assert type(a) is type(b)
+    if isinstance(a, dict):
+        assert list(a) == list(b)
+        for key in a:
+            _assert_same(a[key], b[key])
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b)
+    else:
+        assert a == b
+
+
 def test_parallel_api_and_seed_tests():
     parallel_api_test(pursuit_evasion_v0.parallel_env(n_chasers=2, max_steps=60), num_cycles=80)
     parallel_seed_test(lambda: pursuit_evasion_v0.parallel_env(n_chasers=1, max_steps=30))
