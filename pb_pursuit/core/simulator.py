@@ -86,8 +86,12 @@ class Simulator:
         self._flags = kernel.PHYSICS_FLAGS[physics]
         n = self.n_drones
         self._state = np.zeros((n, kernel.STATE_WIDTH))
-        self._rows = self._state.view()
-        self._rows.flags.writeable = False
+        # the drones' state rows (n, 13) after the last step, a read-only view that later steps overwrite:
+        # columns `kernel.POS` (3), `kernel.QUAT` (4, xyzw), `kernel.VEL` (3), `kernel.ANG` (3, world). For hot
+        # paths that would otherwise copy positions, velocities and headings apart (an attribute, not a
+        # property: the env reads it on every step)
+        self.rows = self._state.view()
+        self.rows.flags.writeable = False
         self._cmd = np.zeros((n, 4))
         self._rpm_cmd = np.zeros((n, 4))
         self._rpm = np.zeros((n, 4))
@@ -367,13 +371,6 @@ class Simulator:
     def velocities(self) -> np.ndarray:
         """(n, 3) world velocities after the last step [m/s], a copy."""
         return self._state[:, kernel.VEL:kernel.VEL + 3].copy()
-
-    @property
-    def rows(self) -> np.ndarray:
-        """The drones' state rows (n, 13) after the last step, a read-only view that later steps overwrite:
-        columns `kernel.POS` (3), `kernel.QUAT` (4, xyzw), `kernel.VEL` (3), `kernel.ANG` (3, world). For hot
-        paths that would otherwise copy positions, velocities and headings apart."""
-        return self._rows
 
     @property
     def yaws(self) -> np.ndarray:

@@ -110,6 +110,7 @@ from pb_pursuit.common.checks import check_count
 from pb_pursuit.core.camera import Camera
 from pb_pursuit.core.params import DYNAMICS, as_params
 from pb_pursuit.core.simulator import Simulator
+from pb_pursuit.game import quiet_step
 from pb_pursuit.perturb.perturbations import Perturbations
 
 RENDER_MODES = ("human", "rgb_array")
@@ -137,7 +138,7 @@ class PursuitEvasionEnv(ParallelEnv):
     A step costs the Simulator's step plus a fixed handful of numpy calls whatever the number of agents: the
     actions are stacked into one command array (clipped and scaled in one compiled call, so the Simulator need
     not check it again), and after a step in which nothing happened (nothing touched, or only chasers that
-    crashed earlier) one `game.QuietStep` call judges it, advances the history by every drone's new frame and
+    crashed earlier) one `game.quiet_step` call judges it, advances the history by every drone's new frame and
     gathers the agents' observations out of it. Other steps, and every step of an env that repeats actions or
     perturbs its observations, go through `game.Referee.judge` and `game.ObservationLayout` one by one, with
     the same results.
@@ -185,7 +186,7 @@ class PursuitEvasionEnv(ParallelEnv):
             self._gather, self._obs_slice = self._observation_gather(widths)
             self._obs_slices = tuple(self._obs_slice.items())  # every agent's, in order, when all are in the game
             self._referee = game.Referee(cfg)
-            self._quiet_step = game.QuietStep(self._layout, self._referee, self._history, self._gather)
+            self._quiet = game.QuietStep(self._layout, self._referee, self._history, self._gather)
         except Exception:
             self.sim.close()
             raise
@@ -195,7 +196,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self._live_rows = np.arange(cfg.n_drones)  # the drones of `agents`, for the commands
         self._cmd_actions = self._cmd[:, :cfg.action_dim]  # the yaw-rate column stays 0 with action_dim=3
         self._action_shape = (cfg.action_dim,)
-        self._last_quiet_step = 0  # the last step of this episode that may go through `_quiet_step`
+        self._last_quiet_step = 0  # the last step of this episode that may be quiet (`game.quiet_step`)
         self._reports_params = False  # whether this episode's infos hold the drawn parameters
         self._np_random = np.random.default_rng()
         self._wall_start = None
@@ -272,30 +273,77 @@ class PursuitEvasionEnv(ParallelEnv):
         self._reports_params = bool(self.perturbations.randomization.laws)
         pos = self.sim.positions
         self._history.start(self._frames())
-        return self._observations(self.agents, self._gathered()), self._infos(pos, self.agents)
+        return self._observations(self.agents, self._gathered()), self._infos(pos, self.agents, self.target.copy())
 
     def step(self, actions):
+        """The common step (quiet: nothing touched but chasers out of the game, and not the last step) runs in
+        this one function: right after the physics step every further call on that path starts from cold
+        caches and costs more than its work. Any other step is judged call by call (`_judged`)."""
         live = self.agents
         if not live:
             self._require_open()
             raise RuntimeError("step() needs a running episode: call reset() first" if self._steps is None else
                                "the episode has ended (every agent is done): call reset() before stepping again")
-        self._command(actions, live)
-        if self._steps < self._last_quiet_step:  # the step to fly may be quiet
-            self._fly_control_step()
-            contacts = self.sim.contacts
-            if not contacts or self._referee.no_event(contacts):
-                return self._quiet(live)
-            total, result, crashed, pos = self._judge_control_step()
-        else:
-            total, result, crashed, pos = self._fly()
+        # the live agents' actions, clipped to [-1, 1] and scaled to m/s and rad/s, into ``_cmd`` (the others'
+        # rows zero); each checked on its own first: stacked, a boolean would pass for a number
+        if type(actions) is not dict and not isinstance(actions, Mapping):
+            raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
+        if len(actions) != len(live):
+            self._check_agents(actions, live)
+        try:
+            values = [actions[a] for a in live]
+        except KeyError:
+            raise ValueError(f"step needs an action for every live agent; missing "
+                             f"{[a for a in live if a not in actions]}") from None
+        shape = self._action_shape
+        for value in values:
+            if type(value) is not np.ndarray or value.dtype.kind not in "fiu" or value.shape != shape:
+                self._check_actions(live, values)  # names the malformed one
+        if not _clip_and_scale(np.array(values, dtype=float), self._scale, self._live_rows, self._cmd_actions):
+            self._refuse_non_finite(live, values)
+
+        if self._steps >= self._last_quiet_step:  # the last step, or an env whose every step is judged
+            return self._judged(live, *self._fly())
+        sim = self.sim
+        sim.step_prechecked(self._cmd)  # finite and in range: made so above
+        self._steps += 1
+        self._state = None
+        if self.perturbations.gusty:
+            self.perturbations.advance_gusts(sim)
+        contacts = sim.contacts
+        if contacts and not self._referee.no_event(contacts):
+            return self._judged(live, *self._judge_control_step())
+        quiet = self._quiet
+        entries, points = np.empty(quiet.entries_size, dtype=np.float32), np.empty(quiet.points_shape)
+        quiet_step(sim.rows, self.target, entries, points, *quiet.held)
+        all_rewards = quiet.rewards
+        if len(live) == len(all_rewards):
+            rewards = dict(zip(live, all_rewards.tolist()))
+            observations = {agent: entries[where] for agent, where in self._obs_slices}
+            infos = {agent: {"pos": row} for agent, row in zip(live, points)}
+        else:  # as `_infos` builds them
+            all_rewards = all_rewards.tolist()
+            rewards = {a: all_rewards[self._row[a]] for a in live}
+            observations = self._observations(live, entries)
+            infos = {a: {"pos": points[self._row[a]]} for a in live}
+        if self._reports_params:
+            self._report_params(infos)
+        infos["runner"]["target"] = points[-1]  # a copy; the runner is in the game until the episode ends
+        terminations = dict.fromkeys(live, False)
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, terminations.copy(), infos
+
+    def _judged(self, live, total, result, crashed, pos):
+        """What `step` returns after a step judged call by call: the summed rewards ``total`` (n,), the last
+        control step's `game.StepResult` ``result``, the chasers that crashed and the new positions."""
         all_rewards = total.tolist()
         rewards = (dict(zip(live, all_rewards)) if len(live) == self.config.n_drones
                    else {a: all_rewards[self._row[a]] for a in live})
         outcome = result.outcome
         observations = self._observations(live, self._advance_history())
-        infos = self._infos(pos, live)
-        if outcome is None and not crashed:  # the common step: everyone flies on
+        infos = self._infos(pos, live, self.target.copy())
+        if outcome is None and not crashed:  # nothing ended: everyone flies on
             terminations = dict.fromkeys(live, False)
             truncations = terminations.copy()
         else:
@@ -328,7 +376,7 @@ class PursuitEvasionEnv(ParallelEnv):
         return total, result, crashed, pos
 
     def _fly_control_step(self) -> None:
-        """Fly the commands for one control step (finite and in range: `_command` made them)."""
+        """Fly the commands for one control step (finite and in range: `step` made them so)."""
         perturbations = self.perturbations
         self.sim.step_prechecked(self._cmd)
         self._steps += 1
@@ -346,23 +394,6 @@ class PursuitEvasionEnv(ParallelEnv):
         if result.crashed:
             self.sim.cut_motors(~self._referee.active)
         return result.rewards, result, result.crashed, pos
-
-    def _quiet(self, live):
-        """What `step` returns after a quiet control step (nothing touched but drones out of the game, and it
-        was not the last): one `game.QuietStep` call, then the dicts."""
-        entries, pos, all_rewards = self._quiet_step(self.sim.rows, self.target)
-        if len(live) == len(pos):
-            rewards = dict(zip(live, all_rewards.tolist()))
-            observations = {agent: entries[where] for agent, where in self._obs_slices}
-        else:
-            all_rewards = all_rewards.tolist()
-            rewards = {a: all_rewards[self._row[a]] for a in live}
-            observations = self._observations(live, entries)
-        infos = self._infos(pos, live)
-        terminations = dict.fromkeys(live, False)
-        if self.render_mode == "human":
-            self.render()
-        return observations, rewards, terminations, terminations.copy(), infos
 
     def render(self):
         """"rgb_array": the frame (H, W, 3) uint8 through ``camera``; "human": waits until the wall clock has
@@ -391,28 +422,10 @@ class PursuitEvasionEnv(ParallelEnv):
             raise RuntimeError("the env is closed: make a new one")
 
     # ------------------------------------------------------------------ helpers
-    def _command(self, actions, live):
-        """Write the live agents' actions, clipped to [-1, 1] and scaled to m/s and rad/s, into ``_cmd``
-        (the others' rows zero)."""
-        if type(actions) is not dict and not isinstance(actions, Mapping):
-            raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
-        if len(actions) != len(live):
-            self._check_agents(actions, live)
-        try:
-            values = [actions[a] for a in live]
-        except KeyError:
-            raise ValueError(f"step needs an action for every live agent; missing "
-                             f"{[a for a in live if a not in actions]}") from None
-        shape = self._action_shape
-        for value in values:  # each checked on its own: stacked, a boolean would pass for a number
-            if type(value) is not np.ndarray or value.dtype.kind not in "fiu" or value.shape != shape:
-                self._check_actions(live, values)  # names the malformed one
-        stacked = np.array(values, dtype=float)
-        finite = _clip_and_scale(stacked, self._scale, self._live_rows, self._cmd_actions)
-        if not finite:
-            bad = [a for a, row in zip(live, stacked) if not np.isfinite(row).all()]
-            raise ValueError(f"actions must be finite numbers (clipped to [-1, 1]); NaN or inf in the action of "
-                             f"{bad}")
+    def _refuse_non_finite(self, live, values) -> None:
+        """ValueError naming the agents whose actions hold NaN or inf (which clipping would hide)."""
+        bad = [a for a, value in zip(live, values) if not np.isfinite(np.asarray(value, dtype=float)).all()]
+        raise ValueError(f"actions must be finite numbers (clipped to [-1, 1]); NaN or inf in the action of {bad}")
 
     def _check_agents(self, actions, live) -> None:
         """ValueError naming the agents missing from ``actions`` or not in the game."""
@@ -463,18 +476,22 @@ class PursuitEvasionEnv(ParallelEnv):
     def _observations(self, agents, flat):
         return {agent: flat[self._obs_slice[agent]] for agent in agents}
 
-    def _infos(self, pos, agents):
-        """The infos, holding views of ``pos``, a copy of the simulator's positions made for this step."""
-        if len(agents) == len(pos):
+    def _infos(self, pos, agents, target):
+        """The infos, holding views of ``pos`` (its first n rows: a copy of the simulator's positions made for
+        this step) and ``target`` (a copy of the target made for this step)."""
+        if len(agents) == self.config.n_drones:
             infos = {agent: {"pos": row} for agent, row in zip(agents, pos)}
         else:
             infos = {agent: {"pos": pos[self._row[agent]]} for agent in agents}
         if self._reports_params:
-            for agent, info in infos.items():
-                info["params"] = dict(self.perturbations.reported[self._row[agent]])
+            self._report_params(infos)
         if "runner" in infos:
-            infos["runner"]["target"] = self.target.copy()
+            infos["runner"]["target"] = target
         return infos
+
+    def _report_params(self, infos) -> None:
+        for agent, info in infos.items():
+            info["params"] = dict(self.perturbations.reported[self._row[agent]])
 
 
 @numba.njit(cache=True)

@@ -9,6 +9,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 import pb_pursuit  # noqa: F401  (registers the Gymnasium ids)
 from pb_pursuit import game, policies, pursuit_evasion_v0
 from pb_pursuit.core.camera import Camera
+from pb_pursuit.envs import pursuit_evasion
 from pb_pursuit.game import Spawn
 
 
@@ -180,13 +181,12 @@ def test_each_observation_stacks_the_true_frames_of_the_last_steps(make_game):
                                       dict(n_chasers=2, too_close="per_step", max_steps=60,
                                            scenario=placed([-2, -2, 2], [2, 2, 1], [[0, 0, 1], [0.6, 0, 1]]))])
 def test_a_quiet_step_in_one_call_returns_what_the_referee_and_the_layout_return(make_game, monkeypatch, settings):
-    """The env's one compiled call for a step in which nothing touched (`game.QuietStep`) against the same
+    """The env's one compiled call for a step in which nothing happened (`game.quiet_step`) against the same
     episodes judged and observed call by call: the same observations, rewards, ends, infos and commands, bit for
     bit, and the quiet call made on most steps (so the comparison is not empty)."""
     quick, slow = make_game(**settings), make_game(**settings)
     calls = []
-    quiet_call = game.QuietStep.__call__
-    monkeypatch.setattr(game.QuietStep, "__call__", lambda self, *args: calls.append(1) or quiet_call(self, *args))
+    monkeypatch.setattr(pursuit_evasion, "quiet_step", lambda *args: calls.append(1) or game.quiet_step(*args))
     steps = 0
     for seed in range(3):
         returned = [quick.reset(seed=seed), slow.reset(seed=seed)]

@@ -1,0 +1,55 @@
+"""A quiet control step judged and observed in one compiled call: the game env's hot path.
+
+Most steps of an episode are quiet: nothing touches (or only chasers that crashed earlier, lying where they
+fell) and it is not the last step. The rules then come down to the step penalties and the too-close charges
+(`Referee`), the observations to one more frame of history gathered into the agents' observation entries
+(`ObservationLayout.advance_from_rows`), and the infos need a copy of the positions. Right after the physics
+step every separate call starts from cold caches and pays its own dispatch, so these three are one call here,
+made of the same compiled functions, and so giving the same numbers.
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from pb_pursuit.core.kernel import POS
+from pb_pursuit.game.observations import FrameHistory, ObservationLayout, _advance_and_gather
+from pb_pursuit.game.referee import Referee, _charge_too_close
+
+
+class QuietStep:
+    """What one env's quiet steps need besides the rows and the target: its layout's, referee's and history's
+    arrays, and the outputs' sizes.
+
+    A quiet step is ``quiet_step(rows, target, entries, points, *held)``, with the Simulator's state rows
+    (n, 13), the target (3,) and two fresh outputs: ``entries`` (float32, ``entries_size``) gets the agents'
+    observation entries, at the flat indices ``gather`` of the history (as `ObservationLayout.advance_from_rows`
+    gathers them), ``points`` (``points_shape``: (n + 1, 3)) the drones' positions and then a copy of the target,
+    and ``rewards`` (n,) the step's rewards (overwritten by the next step). The env makes that call itself: a
+    method around it would cost more than it does. Use it only for a step up to `Referee.last_quiet_step` in
+    which nothing touched or the touches were no event (`Referee.no_event`); it advances the history and the
+    referee's too-close memory as their own calls would.
+    """
+
+    def __init__(self, layout: ObservationLayout, referee: Referee, history: FrameHistory, gather: np.ndarray):
+        n = layout.config.n_drones
+        self.entries_size, self.points_shape = len(gather), (n + 1, 3)
+        self.rewards = np.empty(n)
+        # the same objects for the env's lifetime, changed only in place
+        self.held = (layout.tables, np.array([referee.too_close_applies, layout.rotates]), history.frames, gather,
+                     referee.step_rewards, referee.active, referee.apart, referee.too_close_rule, self.rewards)
+
+
+@numba.njit(cache=True)
+def quiet_step(rows, target, entries, points, tables, flags, frames, gather, step_rewards, active, apart, rule,
+               rewards):
+    """A quiet step (see `QuietStep`)."""
+    _advance_and_gather(tables[0], tables[1], rows, target, flags[1], frames, gather, entries)
+    n = rows.shape[0]
+    for a in range(3):
+        for i in range(n):
+            points[i, a] = rows[i, POS + a]
+        points[n, a] = target[a]
+    rewards[:] = step_rewards
+    if flags[0]:
+        _charge_too_close(points[:n], active, apart, rule, rewards)
