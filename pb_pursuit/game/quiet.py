@@ -26,30 +26,33 @@ class QuietStep:
     observation entries, at the flat indices ``gather`` of the history (as `ObservationLayout.advance_from_rows`
     gathers them), ``points`` (``points_shape``: (n + 1, 3)) the drones' positions and then a copy of the target,
     and ``rewards`` (n,) the step's rewards (overwritten by the next step). The env makes that call itself: a
-    method around it would cost more than it does. Use it only for a step up to `Referee.last_quiet_step` in
-    which nothing touched or the touches were no event (`Referee.no_event`); it advances the history and the
-    referee's too-close memory as their own calls would.
+    method around it would cost more than it does, and so would more arguments (each costs about what the
+    arithmetic does), which is why the constant tables travel packed in one array (``held[0]``: whether the
+    too-close rule applies, whether frames rotate, the layout's tables, ``gather``). Use it only for a step up
+    to `Referee.last_quiet_step` in which nothing touched or the touches were no event (`Referee.no_event`); it
+    advances the history and the referee's too-close memory as their own calls would.
     """
 
     def __init__(self, layout: ObservationLayout, referee: Referee, history: FrameHistory, gather: np.ndarray):
         n = layout.config.n_drones
         self.entries_size, self.points_shape = len(gather), (n + 1, 3)
         self.rewards = np.empty(n)
+        constants = np.concatenate([[referee.too_close_applies, layout.rotates], layout.tables.ravel(), gather])
         # the same objects for the env's lifetime, changed only in place
-        self.held = (layout.tables, np.array([referee.too_close_applies, layout.rotates]), history.frames, gather,
-                     referee.step_rewards, referee.active, referee.apart, referee.too_close_rule, self.rewards)
+        self.held = (constants.astype(np.int64), history.frames, referee.ledger, referee.memory, self.rewards)
 
 
 @numba.njit(cache=True)
-def quiet_step(rows, target, entries, points, tables, flags, frames, gather, step_rewards, active, apart, rule,
-               rewards):
+def quiet_step(rows, target, entries, points, constants, frames, ledger, memory, rewards):
     """A quiet step (see `QuietStep`)."""
-    _advance_and_gather(tables[0], tables[1], rows, target, flags[1], frames, gather, entries)
-    n = rows.shape[0]
+    n, vectors = rows.shape[0], frames.shape[2] // 3
+    tables = constants[2:2 + 2 * n * vectors].reshape(2, n, vectors)
+    gather = constants[2 + 2 * n * vectors:]
+    _advance_and_gather(tables[0], tables[1], rows, target, constants[1] != 0, frames, gather, entries)
     for a in range(3):
         for i in range(n):
             points[i, a] = rows[i, POS + a]
         points[n, a] = target[a]
-    rewards[:] = step_rewards
-    if flags[0]:
-        _charge_too_close(points[:n], active, apart, rule, rewards)
+    rewards[:] = ledger[3:]
+    if constants[0] != 0:
+        _charge_too_close(points[:n], memory[0], memory[1], ledger[:3], rewards)

@@ -67,16 +67,19 @@ class Referee:
     It keeps what the rules remember between steps: which chasers are still in the game (``active``), which
     were apart from every teammate after the previous step (``apart``), what a step pays before any event
     (``step_rewards``: the step penalty to those still in) and the runner's start distance to the target.
+    The arrays are views of two, ``memory`` (2, n) bool (``active``, ``apart``) and ``ledger`` (3 + n,)
+    (``too_close_rule``: d_eps, C2, whether every step near pays, as `_charge_too_close` reads it; then
+    ``step_rewards``), which the env's quiet step hands to one compiled call as they are (`game.quiet_step`).
     """
 
     def __init__(self, config: GameConfig):
         self.config = config
         n = config.n_drones
-        self.active = np.ones(n, dtype=bool)
-        self.step_rewards = np.empty(n)
-        self.apart = np.ones(n, dtype=bool)
-        # the too-close rule as `_charge_too_close` reads it: d_eps, C2, whether every step near pays
-        self.too_close_rule = np.array([config.d_eps, config.c2, config.too_close == "per_step"], dtype=float)
+        self.memory = np.ones((2, n), dtype=bool)
+        self.active, self.apart = self.memory
+        self.ledger = np.empty(3 + n)
+        self.too_close_rule, self.step_rewards = self.ledger[:3], self.ledger[3:]
+        self.too_close_rule[:] = config.d_eps, config.c2, config.too_close == "per_step"
         self.target = np.zeros(3)
         self.start_distance = 1.0
         self.too_close_applies = config.n_chasers > 1  # with one chaser there is no teammate to be near
