@@ -107,14 +107,8 @@ def substep(params, state, cmd, rpm_cmd, rpm, memory, armed, ray_fraction, ray_l
 def yaw_readout(state, yaws):
     """Yaw (Z-Y-X, as in `attitude_readout`) of every drone, written to ``yaws`` (n,)."""
     for i in range(state.shape[0]):
-        yaws[i] = row_yaw(state, i)
-
-
-@numba.njit(cache=True)
-def row_yaw(state, i):
-    """Yaw (Z-Y-X) of drone ``i`` from its state row's quaternion."""
-    x, y, z, w = state[i, QUAT], state[i, QUAT + 1], state[i, QUAT + 2], state[i, QUAT + 3]
-    return math.atan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
+        x, y, z, w = state[i, QUAT], state[i, QUAT + 1], state[i, QUAT + 2], state[i, QUAT + 3]
+        yaws[i] = math.atan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
 
 
 @numba.njit(cache=True)

@@ -7,7 +7,7 @@ import math
 import numba
 import numpy as np
 
-from pb_pursuit.core.kernel import POS, VEL, row_yaw
+from pb_pursuit.core.kernel import POS, VEL, yaw_readout
 from pb_pursuit.game.config import GameConfig
 
 
@@ -85,44 +85,27 @@ def _write_frames(head, tail, pos, vel, target, yaws, rotate, out):
 
 @numba.njit(cache=True)
 def _write_frames_from_rows(head, tail, rows, target, rotate, out):
-    """`_write_frames` reading the points straight from the state rows (no table of points to build)."""
-    for i in range(rows.shape[0]):
-        c, s = 1.0, 0.0
-        if rotate:
-            yaw = row_yaw(rows, i)
-            c, s = math.cos(yaw), math.sin(yaw)
-        for k in range(head.shape[1]):
-            h, t = head[i, k], tail[i, k]
-            x = _point(rows, target, h, 0) - _point(rows, target, t, 0)
-            y = _point(rows, target, h, 1) - _point(rows, target, t, 1)
-            out[i, 3 * k] = c * x + s * y
-            out[i, 3 * k + 1] = c * y - s * x
-            out[i, 3 * k + 2] = _point(rows, target, h, 2) - _point(rows, target, t, 2)
-
-
-@numba.njit(cache=True)
-def _point(rows, target, p, a):
-    """Coordinate ``a`` of point ``p`` of the table [positions (n), target, zero, velocities (n)], read from the
-    state rows (n, 13) and the target."""
     n = rows.shape[0]
-    if p < n:
-        return rows[p, POS + a]
-    if p == n:
-        return target[a]
-    if p == n + 1:
-        return 0.0
-    return rows[p - n - 2, VEL + a]
+    pos, vel, yaws = np.empty((n, 3)), np.empty((n, 3)), np.zeros(n)
+    for i in range(n):
+        for a in range(3):
+            pos[i, a] = rows[i, POS + a]
+            vel[i, a] = rows[i, VEL + a]
+    if rotate:
+        yaw_readout(rows, yaws)
+    _write_frames(head, tail, pos, vel, target, yaws, rotate, out)
 
 
 @numba.njit(cache=True)
 def _advance_and_gather(head, tail, rows, target, rotate, frames, gather, out):
-    n, length, width = frames.shape
+    n, length = frames.shape[0], frames.shape[1]
     for i in range(n):
         for k in range(length - 1):
-            for j in range(width):
-                frames[i, k, j] = frames[i, k + 1, j]
-    _write_frames_from_rows(head, tail, rows, target, rotate, frames[:, length - 1, :])
-    flat = frames.reshape(n * length * width)
+            frames[i, k, :] = frames[i, k + 1, :]
+    newest = np.empty((n, frames.shape[2]))
+    _write_frames_from_rows(head, tail, rows, target, rotate, newest)
+    frames[:, length - 1, :] = newest
+    flat = frames.ravel()
     for k in range(gather.shape[0]):
         out[k] = flat[gather[k]]
 
