@@ -273,12 +273,13 @@ class PursuitEvasionEnv(ParallelEnv):
         self._reports_params = bool(self.perturbations.randomization.laws)
         pos = self.sim.positions
         self._history.start(self._frames())
-        return self._observations(self.agents, self._gathered()), self._infos(pos, self.agents, self.target.copy())
+        return self._observations(self.agents, self._gathered()), self._infos(pos, self.agents)
 
     def step(self, actions):
         """The common step (quiet: nothing touched but chasers out of the game, and not the last step) runs in
         this one function: right after the physics step every further call on that path starts from cold
-        caches and costs more than its work. Any other step is judged call by call (`_judged`)."""
+        caches and costs more than its work. Any other step is judged call by call (`_judged`), and so is every
+        step of an env that repeats actions, perturbs its observations or judges by distance."""
         live = self.agents
         if not live:
             self._require_open()
@@ -298,7 +299,8 @@ class PursuitEvasionEnv(ParallelEnv):
         shape = self._action_shape
         for value in values:
             if type(value) is not np.ndarray or value.dtype.kind not in "fiu" or value.shape != shape:
-                self._check_actions(live, values)  # names the malformed one
+                self._check_actions(live, values)  # names the malformed one, or finds them all convertible
+                break
         if not _clip_and_scale(np.array(values, dtype=float), self._scale, self._live_rows, self._cmd_actions):
             self._refuse_non_finite(live, values)
 
@@ -308,6 +310,7 @@ class PursuitEvasionEnv(ParallelEnv):
         sim.step_prechecked(self._cmd)  # finite and in range: made so above
         self._steps += 1
         self._state = None
+        # (no `perturbations.after_step`: an env whose perturbations keep a history has no quiet steps)
         if self.perturbations.gusty:
             self.perturbations.advance_gusts(sim)
         contacts = sim.contacts
@@ -342,7 +345,7 @@ class PursuitEvasionEnv(ParallelEnv):
                    else {a: all_rewards[self._row[a]] for a in live})
         outcome = result.outcome
         observations = self._observations(live, self._advance_history())
-        infos = self._infos(pos, live, self.target.copy())
+        infos = self._infos(pos, live)
         if outcome is None and not crashed:  # nothing ended: everyone flies on
             terminations = dict.fromkeys(live, False)
             truncations = terminations.copy()
@@ -436,7 +439,8 @@ class PursuitEvasionEnv(ParallelEnv):
         raise ValueError(f"actions for agents that are not in the game: {extra}; the live agents are {live}")
 
     def _check_actions(self, live, values) -> None:
-        """ValueError naming the first agent whose action is not ``action_dim`` numbers."""
+        """ValueError naming the first agent whose action is not ``action_dim`` numbers; returns if every one
+        converts to them (a list of numbers, say)."""
         for agent, value in zip(live, values):
             self._checked_action(agent, value)
 
@@ -462,7 +466,8 @@ class PursuitEvasionEnv(ParallelEnv):
         return self._layout.frames_from_rows(self.target, self.sim.rows, out)
 
     def _advance_history(self) -> np.ndarray:
-        """The history advanced by this step's frames, then `_gathered` (in one call on the common path)."""
+        """The history advanced by this step's frames, then `_gathered` (in one call unless observations are
+        perturbed)."""
         if self.perturbations.corrupts_observations:
             self._frames(out=self._history.advance())
             return self._gathered()
@@ -476,9 +481,9 @@ class PursuitEvasionEnv(ParallelEnv):
     def _observations(self, agents, flat):
         return {agent: flat[self._obs_slice[agent]] for agent in agents}
 
-    def _infos(self, pos, agents, target):
-        """The infos, holding views of ``pos`` (its first n rows: a copy of the simulator's positions made for
-        this step) and ``target`` (a copy of the target made for this step)."""
+    def _infos(self, pos, agents):
+        """The infos, holding views of ``pos``, a copy of the simulator's positions made for this step (the quiet
+        step in `step` builds the same)."""
         if len(agents) == self.config.n_drones:
             infos = {agent: {"pos": row} for agent, row in zip(agents, pos)}
         else:
@@ -486,7 +491,7 @@ class PursuitEvasionEnv(ParallelEnv):
         if self._reports_params:
             self._report_params(infos)
         if "runner" in infos:
-            infos["runner"]["target"] = target
+            infos["runner"]["target"] = self.target.copy()
         return infos
 
     def _report_params(self, infos) -> None:

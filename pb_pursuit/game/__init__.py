@@ -6,8 +6,9 @@ re-exported here.
 """
 from pb_pursuit.common.vocabulary import ACT_DIMS, FRAMES, OBSTACLES, OUTCOMES, ROLES, frame_width
 from pb_pursuit.game.config import GameConfig
+from pb_pursuit.game.kernels import quiet_step
 from pb_pursuit.game.observations import FrameHistory, ObservationLayout
-from pb_pursuit.game.quiet import QuietStep, quiet_step
+from pb_pursuit.game.quiet import QuietStep
 from pb_pursuit.game.referee import Referee, StepResult
 from pb_pursuit.game.scenarios import (
     FLIGHT_ANGLES,

@@ -2,13 +2,10 @@
 frames an observation stacks."""
 from __future__ import annotations
 
-import math
-
-import numba
 import numpy as np
 
-from pb_pursuit.core.kernel import POS, VEL, yaw_readout
 from pb_pursuit.game.config import GameConfig
+from pb_pursuit.game.kernels import advance_and_gather, write_frames, write_frames_from_rows
 
 
 class ObservationLayout:
@@ -48,13 +45,13 @@ class ObservationLayout:
             yaws = self._no_yaws
         if out is None:
             out = np.empty((self.config.n_drones, self.width))
-        _write_frames(self._head, self._tail, pos, vel, target, yaws, self.rotates, out)
+        write_frames(self._head, self._tail, pos, vel, target, yaws, self.rotates, out)
         return out
 
     def frames_from_rows(self, target, rows, out) -> np.ndarray:
         """The same frames from the Simulator's state rows (n, 13) (`Simulator.rows`: position, quaternion,
         velocity, angular velocity), headings read from the quaternions in the same call: the env's hot path."""
-        _write_frames_from_rows(self._head, self._tail, rows, target, self.rotates, out)
+        write_frames_from_rows(self._head, self._tail, rows, target, self.rotates, out)
         return out
 
     def advance_from_rows(self, target, rows, history: FrameHistory, gather) -> np.ndarray:
@@ -62,52 +59,8 @@ class ObservationLayout:
         the entries at the flat indices ``gather`` of the history, all in one compiled call (the env's hot path,
         where each separate call would start from cold caches after the physics step): a fresh float32 array."""
         out = np.empty(len(gather), dtype=history.frames.dtype)
-        _advance_and_gather(self._head, self._tail, rows, target, self.rotates, history.frames, gather, out)
+        advance_and_gather(self._head, self._tail, rows, target, self.rotates, history.frames, gather, out)
         return out
-
-
-@numba.njit(cache=True)
-def _write_frames(head, tail, pos, vel, target, yaws, rotate, out):
-    n = pos.shape[0]
-    points = np.zeros((2 * n + 2, 3))
-    points[:n] = pos
-    points[n] = target
-    points[n + 2:] = vel
-    for i in range(n):
-        c, s = (math.cos(yaws[i]), math.sin(yaws[i])) if rotate else (1.0, 0.0)
-        for k in range(head.shape[1]):
-            x = points[head[i, k], 0] - points[tail[i, k], 0]
-            y = points[head[i, k], 1] - points[tail[i, k], 1]
-            out[i, 3 * k] = c * x + s * y
-            out[i, 3 * k + 1] = c * y - s * x
-            out[i, 3 * k + 2] = points[head[i, k], 2] - points[tail[i, k], 2]
-
-
-@numba.njit(cache=True)
-def _write_frames_from_rows(head, tail, rows, target, rotate, out):
-    n = rows.shape[0]
-    pos, vel, yaws = np.empty((n, 3)), np.empty((n, 3)), np.zeros(n)
-    for i in range(n):
-        for a in range(3):
-            pos[i, a] = rows[i, POS + a]
-            vel[i, a] = rows[i, VEL + a]
-    if rotate:
-        yaw_readout(rows, yaws)
-    _write_frames(head, tail, pos, vel, target, yaws, rotate, out)
-
-
-@numba.njit(cache=True)
-def _advance_and_gather(head, tail, rows, target, rotate, frames, gather, out):
-    n, length = frames.shape[0], frames.shape[1]
-    for i in range(n):
-        for k in range(length - 1):
-            frames[i, k, :] = frames[i, k + 1, :]
-    newest = np.empty((n, frames.shape[2]))
-    _write_frames_from_rows(head, tail, rows, target, rotate, newest)
-    frames[:, length - 1, :] = newest
-    flat = frames.ravel()
-    for k in range(gather.shape[0]):
-        out[k] = flat[gather[k]]
 
 
 class FrameHistory:

@@ -4,17 +4,15 @@ Most steps of an episode are quiet: nothing touches (or only chasers that crashe
 fell) and it is not the last step. The rules then come down to the step penalties and the too-close charges
 (`Referee`), the observations to one more frame of history gathered into the agents' observation entries
 (`ObservationLayout.advance_from_rows`), and the infos need a copy of the positions. Right after the physics
-step every separate call starts from cold caches and pays its own dispatch, so these three are one call here,
-made of the same compiled functions, and so giving the same numbers.
+step every separate call starts from cold caches and pays its own dispatch, so these three are one call
+(`pb_pursuit.game.kernels.quiet_step`), made of the same compiled functions, and so giving the same numbers.
 """
 from __future__ import annotations
 
-import numba
 import numpy as np
 
-from pb_pursuit.core.kernel import POS
-from pb_pursuit.game.observations import FrameHistory, ObservationLayout, _advance_and_gather
-from pb_pursuit.game.referee import Referee, _charge_too_close
+from pb_pursuit.game.observations import FrameHistory, ObservationLayout
+from pb_pursuit.game.referee import Referee
 
 
 class QuietStep:
@@ -40,19 +38,3 @@ class QuietStep:
         constants = np.concatenate([[referee.too_close_applies, layout.rotates], layout.tables.ravel(), gather])
         # the same objects for the env's lifetime, changed only in place
         self.held = (constants.astype(np.int64), history.frames, referee.ledger, referee.memory, self.rewards)
-
-
-@numba.njit(cache=True)
-def quiet_step(rows, target, entries, points, constants, frames, ledger, memory, rewards):
-    """A quiet step (see `QuietStep`)."""
-    n, vectors = rows.shape[0], frames.shape[2] // 3
-    tables = constants[2:2 + 2 * n * vectors].reshape(2, n, vectors)
-    gather = constants[2 + 2 * n * vectors:]
-    _advance_and_gather(tables[0], tables[1], rows, target, constants[1] != 0, frames, gather, entries)
-    for a in range(3):
-        for i in range(n):
-            points[i, a] = rows[i, POS + a]
-        points[n, a] = target[a]
-    rewards[:] = ledger[3:]
-    if constants[0] != 0:
-        _charge_too_close(points[:n], memory[0], memory[1], ledger[:3], rewards)

@@ -45,13 +45,12 @@ drones would cost more. Decisions the paper leaves open, taken here and tested i
 from __future__ import annotations
 
 import dataclasses
-import math
 
-import numba
 import numpy as np
 
 from pb_pursuit.common.vocabulary import OBSTACLES
 from pb_pursuit.game.config import GameConfig
+from pb_pursuit.game.kernels import charge_too_close
 
 
 @dataclasses.dataclass(slots=True)
@@ -68,7 +67,7 @@ class Referee:
     were apart from every teammate after the previous step (``apart``), what a step pays before any event
     (``step_rewards``: the step penalty to those still in) and the runner's start distance to the target.
     The arrays are views of two, ``memory`` (2, n) bool (``active``, ``apart``) and ``ledger`` (3 + n,)
-    (``too_close_rule``: d_eps, C2, whether every step near pays, as `_charge_too_close` reads it; then
+    (``too_close_rule``: d_eps, C2, whether every step near pays, as `charge_too_close` reads it; then
     ``step_rewards``), which the env's quiet step hands to one compiled call as they are (`game.quiet_step`).
     """
 
@@ -125,7 +124,7 @@ class Referee:
             rewards[out] -= cfg.c2 + self._chaser_crash_cost(remaining, teammates_left=int(active[1:].sum()))
             self.step_rewards[out] = 0.0
         if self.too_close_applies:
-            _charge_too_close(pos, active, self.apart, self.too_close_rule, rewards)
+            charge_too_close(pos, active, self.apart, self.too_close_rule, rewards)
 
         outcome = None
         if captured:
@@ -178,7 +177,7 @@ class Referee:
     def _quiet(self, pos, rewards) -> StepResult:
         """A step in which nothing happened: the step penalties ``rewards`` and the too-close charges."""
         if self.too_close_applies:
-            _charge_too_close(pos, self.active, self.apart, self.too_close_rule, rewards)
+            charge_too_close(pos, self.active, self.apart, self.too_close_rule, rewards)
         return StepResult(rewards, None, ())
 
     def _chaser_crash_cost(self, remaining: int, teammates_left: int) -> float:
@@ -201,21 +200,3 @@ class Referee:
     def _within_arrival_distance(self, pos) -> bool:
         """The runner's centre within ``arrival_distance`` of the target box's centre."""
         return bool(np.linalg.norm(pos[0] - self.target) < self.config.arrival_distance)
-
-
-@numba.njit(cache=True)
-def _charge_too_close(pos, active, apart, rule, rewards):
-    """Charge C2 to every chaser in the game now within d_eps of a teammate in the game (``rule``: d_eps, C2,
-    per step): every such step if per step, else only when it was apart from all of them after the previous
-    step (``apart``, updated)."""
-    d_eps, c2, per_step = rule[0], rule[1], rule[2] != 0.0
-    n = pos.shape[0]
-    for i in range(1, n):
-        close = False
-        for j in range(1, n):
-            if j != i and active[i] and active[j]:
-                dx, dy, dz = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2]
-                close = close or math.sqrt(dx * dx + dy * dy + dz * dz) < d_eps
-        if close and (per_step or apart[i]):
-            rewards[i] -= c2
-        apart[i] = not close

@@ -357,9 +357,9 @@ def test_the_flight_day_runs_its_compiled_kernels_once_before_anything_flies(con
     """In a fresh process no kernel has run; once the flight day is made (no drone connected yet), the referee's
     and the observations' have, so the first tick in the air does not wait for them to load."""
     script = f"""
-from pb_pursuit.game import observations, referee
+from pb_pursuit.game import kernels as compiled
 from pb_pursuit.sim2real.flight_day import FlightDay, load_flight_day
-kernels = (referee._charge_too_close, observations._write_frames)
+kernels = (compiled.charge_too_close, compiled.write_frames)
 print([bool(k.signatures) for k in kernels])
 FlightDay(load_flight_day({str(config_file)!r}), "apf", "pid", links={{}}, mocap=None)
 print([bool(k.signatures) for k in kernels])
