@@ -139,9 +139,9 @@ class PursuitEvasionEnv(ParallelEnv):
     actions are stacked into one command array (clipped and scaled in one compiled call, so the Simulator need
     not check it again), and after a step in which nothing happened (nothing touched, or only chasers that
     crashed earlier) one `game.quiet_step` call judges it, advances the history by every drone's new frame and
-    gathers the agents' observations out of it. Other steps, and every step of an env that repeats actions or
-    perturbs its observations, go through `game.Referee.judge` and `game.ObservationLayout` one by one, with
-    the same results.
+    gathers the agents' observations out of it. Other steps, and every step of an env that repeats actions,
+    perturbs its observations or judges by distance, go through `game.Referee.judge` and
+    `game.ObservationLayout` one by one, with the same results.
     """
 
     metadata = {"name": "pursuit_evasion_v0", "render_modes": list(RENDER_MODES), "render_fps": 48,
